@@ -24,9 +24,30 @@ equal balls): the timestep of a ball without contacts uses it (:func:`kernels.dt
 
 from __future__ import annotations
 
-from numba import njit
+import numpy as np
+from numba import njit, types
+from numba.extending import overload
 
 NCOL = 10  # kn ks fric dp_nratio dp_sratio, flags kn ks fric, deformability emod kratio
+
+
+def plain(cm: np.ndarray) -> bool:
+    """True when no row of ``cm`` inherits or uses the deformability method: every contact's
+    row values are then its ``kn ks fric dp_nratio dp_sratio`` as they stand."""
+    return bool(np.all(cm[:, :, 5:8] == 0.0) and not np.any(cm[:, :, 8] > 0.0))
+
+
+def kernel_table(cm: np.ndarray) -> np.ndarray:
+    """``cm`` as the kernels take it: a C-contiguous float64 copy, made read-only when the
+    table is :func:`plain`.  Read-only is the compile-time mark of a plain table (a numba type
+    of its own): :func:`bb_row`/:func:`bw_row` then compile to the row lookup alone.  With the
+    inheritance and deformability code present, even on a branch a contact never takes, numba's
+    force loop ran 2.5-3x slower on a dense packing (10,000 balls, 7e6 against 1.9e7
+    particle-steps/s, bench workload; identical results)."""
+    out = np.array(cm, dtype=np.float64, order="C", copy=True)
+    if plain(out):
+        out.flags.writeable = False
+    return out
 
 
 @njit(cache=True, inline="always")
@@ -53,7 +74,7 @@ def _inherit(flag, v, a, b, series):
 
 
 @njit(cache=True, inline="always")
-def bb_row(cm, ccls, i, j, kn, ks, fric, rad):
+def bb_row_pieces(cm, ccls, i, j, kn, ks, fric, rad):
     """(k_n, k_s, mu, beta_n, beta_s) of ball-ball contact i-j in cmat mode."""
     a = ccls[i]
     b = ccls[j]
@@ -73,7 +94,7 @@ def bb_row(cm, ccls, i, j, kn, ks, fric, rad):
 
 
 @njit(cache=True, inline="always")
-def bw_row(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric):
+def bw_row_pieces(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric):
     """(k_n, k_s, mu, beta_n, beta_s) of the contact of ball i with wall segment k (cmat mode)."""
     a = ccls[i]
     b = cm.shape[0] + wcls[k]
@@ -90,3 +111,53 @@ def bw_row(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric):
         cm[a, b, 3],
         cm[a, b, 4],
     )
+
+
+def bb_row(cm, ccls, i, j, kn, ks, fric, rad):
+    """(k_n, k_s, mu, beta_n, beta_s) of ball-ball contact i-j in cmat mode.  Compiled, a
+    read-only ``cm`` (:func:`kernel_table` of a plain table) is the row lookup alone."""
+    return bb_row_pieces(cm, ccls, i, j, kn, ks, fric, rad)
+
+
+def bw_row(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric):
+    """(k_n, k_s, mu, beta_n, beta_s) of ball i with wall segment k in cmat mode (as
+    :func:`bb_row`)."""
+    return bw_row_pieces(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric)
+
+
+def _is_plain(cm) -> bool:
+    return isinstance(cm, types.Array) and not cm.mutable
+
+
+@overload(bb_row, inline="always")
+def _bb_row_typed(cm, ccls, i, j, kn, ks, fric, rad):
+    if _is_plain(cm):
+
+        def lookup(cm, ccls, i, j, kn, ks, fric, rad):
+            a = ccls[i]
+            b = ccls[j]
+            return cm[a, b, 0], cm[a, b, 1], cm[a, b, 2], cm[a, b, 3], cm[a, b, 4]
+
+        return lookup
+
+    def full(cm, ccls, i, j, kn, ks, fric, rad):
+        return bb_row_pieces(cm, ccls, i, j, kn, ks, fric, rad)
+
+    return full
+
+
+@overload(bw_row, inline="always")
+def _bw_row_typed(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric):
+    if _is_plain(cm):
+
+        def lookup(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric):
+            a = ccls[i]
+            b = cm.shape[0] + wcls[k]
+            return cm[a, b, 0], cm[a, b, 1], cm[a, b, 2], cm[a, b, 3], cm[a, b, 4]
+
+        return lookup
+
+    def full(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric):
+        return bw_row_pieces(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric)
+
+    return full

@@ -39,7 +39,7 @@ import numpy as np
 from cad2pfc.dem import bonds as B
 from cad2pfc.dem import kernels as K
 from cad2pfc.dem import measure
-from cad2pfc.dem.contact_table import NCOL
+from cad2pfc.dem.contact_table import NCOL, kernel_table
 from cad2pfc.dem.contacts import Contacts, snapshot
 from cad2pfc.dem.mirror import Mirror
 from cad2pfc.dem.storage import (
@@ -518,13 +518,13 @@ class World(B.BondsMixin):
         """The contact table of the kernels (``kernels`` docstring): ``contact_table`` when set,
         else one ball class and one wall class from ``cmat`` (no inheritance)."""
         if self.contact_table is not None:
-            return np.ascontiguousarray(self.contact_table, dtype=np.float64)
+            return kernel_table(self.contact_table)
         cm = np.zeros((1, 2, NCOL))
         for r, t in enumerate(("ball-ball", "ball-facet")):
             props = self.cmat.get(t, {})
             for c, key in enumerate(_CMAT_KEYS):
                 cm[0, r, c] = float(props.get(key, 0.0))
-        return cm
+        return kernel_table(cm)
 
     def _update_skin(self) -> None:
         if self.skin is not None:
