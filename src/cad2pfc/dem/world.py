@@ -167,6 +167,7 @@ class World(B.BondsMixin):
         self.skin_factor = 0.3
         self._skin_n = -1
         self._m: Mirror | None = None  # the ordered engine's sorted copy (dem.mirror)
+        self._local: tuple[tuple[int, int], bool] | None = None  # (key, _stored_local())
         self.ordered = True  # False: the chunked loop (dem.parallel) from parallel_min_balls up
         self._bs: dict[str, np.ndarray] = {}
         self._alloc_balls(16)
@@ -395,6 +396,7 @@ class World(B.BondsMixin):
         self.n_balls = int(keep.size)
         self._ipar[K.I_REBUILD] = 1
         self._args = None
+        self._local = None
 
     # ------------------------------------------------------------------ walls
     def add_wall(self, id, x1, y1, x2, y2, kn=1e8, ks=0.0, fric=0.0, one_sided=True) -> int:
@@ -632,8 +634,10 @@ class World(B.BondsMixin):
         use_par = self.n_balls >= self.parallel_min_balls
         bonded = self._bonds is not None and self._bonds.n > 0
         if use_par and self.ordered and not bonded:
-            self._run_ordered(n, cm, threads)
-            return
+            if threads > 1 or not self._stored_local():
+                self._run_ordered(n, cm, threads)
+                return
+            use_par = False  # one thread, balls already local: the serial kernel (same bits)
         self._drop_mirror()
         while done < n:
             args = self._prepare()
@@ -676,6 +680,28 @@ class World(B.BondsMixin):
             done += s
             if status == 1:
                 self._grow_lists(int(self._ipar[K.I_NBB]), int(self._ipar[K.I_NBW]))
+
+    def _stored_local(self) -> bool:
+        """True when the balls' storage order is already spatially local: the mean index
+        distance of Verlet-list partners is under ``4 sqrt(n)`` (balls stored along rows of
+        cells: about two rows of balls; a random order: about n/3).  The ordered engine's sorted
+        copy then gains no locality and its extra passes cost ~30 % on one thread (bench
+        workload, 10,000 balls); its bits are the serial kernel's, so the choice changes speed
+        only.  Re-evaluated when the ball count changes and every 100 list rebuilds; False
+        (the ordered engine) while there are no current lists."""
+        key = (self.n_balls, self.n_rebuilds // 100)
+        if self._local is not None and self._local[0] == key:
+            return self._local[1]
+        L, n = self._lists_now(), self.n_balls
+        cur = int(self._ipar[K.I_CUR])
+        start = L["bb_start"][cur, : n + 1]
+        if start[n] <= start[0] or self._ipar[K.I_REBUILD]:
+            return False  # no current lists to judge by (not cached)
+        i = np.repeat(np.arange(n), np.diff(start))
+        gap = np.abs(L["bb_j"][cur, start[0] : start[n]] - i)
+        local = bool(gap.mean() < 4.0 * np.sqrt(n))
+        self._local = (key, local)
+        return local
 
     def _run_ordered(self, n: int, cm: np.ndarray, threads: int) -> None:
         """``n`` steps of the ordered engine (dem.ordered) on the sorted copy (dem.mirror): the
