@@ -19,13 +19,13 @@ changes, and a new copy is cheap (O(n + contacts), sorted by a counting sort ove
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cad2pfc.dem import ordered as O
 from cad2pfc.dem.kernels import I_CUR, P_SKIN
-from cad2pfc.dem.storage import empty_lists
+from cad2pfc.dem.storage import empty_lists, kernel_args
 
 if TYPE_CHECKING:  # pragma: no cover
     from cad2pfc.dem.world import World
@@ -218,6 +218,8 @@ class Mirror:
     def run(self, w: World, k: int, nchunk: int, cm: np.ndarray) -> tuple[int, int]:
         """One compiled call of up to ``k`` steps; returns (steps done, status)."""
         b, L, ww = self.b, self.L, w._w
+        own: tuple[Any, ...] = (self.out, self.act, self.wout, self.wact, self.own)
+        own += (self.in_start, self.in_p, self.bw_seq, *self.buffers(nchunk))
         s, status = O.run_sorted(
             k,
             nchunk,
@@ -228,65 +230,8 @@ class Mirror:
             cm,
             b["ccls"],
             ww["wcls"],
-            b["pos"],
-            b["vel"],
-            b["spin"],
-            b["rot"],
-            b["rad"],
-            b["mass"],
-            b["inertia"],
-            b["gmass"],
-            b["kn"],
-            b["ks"],
-            b["fric"],
-            b["damp"],
-            b["fix"],
-            b["force"],
-            b["moment"],
-            b["cforce"],
-            b["cmom"],
-            b["appf"],
-            b["appm"],
-            b["disp"],
-            b["ksum"],
-            b["refp"],
-            b["refr"],
-            w.n_walls,
-            ww["wall_p1"],
-            ww["wall_p2"],
-            ww["wall_vel"],
-            ww["wall_kn"],
-            ww["wall_ks"],
-            ww["wall_fric"],
-            ww["wall_one"],
-            ww["wall_force"],
-            ww["wall_nc"],
-            ww["wall_kn_sum"],
-            ww["wall_disp"],
-            ww["wref1"],
-            ww["wref2"],
-            L["bb_start"],
-            L["bb_j"],
-            L["bb_fs"],
-            L["bb_fn"],
-            L["bb_ft"],
-            L["bb_ov"],
-            L["bw_start"],
-            L["bw_k"],
-            L["bw_fs"],
-            L["bw_fn"],
-            L["bw_ft"],
-            L["bw_ov"],
-            self.n,
-            self.out,
-            self.act,
-            self.wout,
-            self.wact,
-            self.own,
-            self.in_start,
-            self.in_p,
-            self.bw_seq,
-            *self.buffers(nchunk),
+            *kernel_args(b, ww, L, w.n_walls, self.n),
+            *own,
         )
         self.newer |= WRITTEN
         self.lists_newer = True

@@ -8,9 +8,88 @@ a deleted body and re-sorts the rows, so shear histories survive.  Ball-ball ent
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from cad2pfc.dem.kernels import I_CUR, I_REBUILD
+
+#: the ball arrays of the step kernels' argument list (``kernels.run`` from ``pos`` to ``refr``)
+BALL_ARGS = (
+    "pos",
+    "vel",
+    "spin",
+    "rot",
+    "rad",
+    "mass",
+    "inertia",
+    "gmass",
+    "kn",
+    "ks",
+    "fric",
+    "damp",
+    "fix",
+    "force",
+    "moment",
+    "cforce",
+    "cmom",
+    "appf",
+    "appm",
+    "disp",
+    "ksum",
+    "refp",
+    "refr",
+)
+#: the wall arrays that follow the wall count
+WALL_ARGS = (
+    "wall_p1",
+    "wall_p2",
+    "wall_vel",
+    "wall_kn",
+    "wall_ks",
+    "wall_fric",
+    "wall_one",
+    "wall_force",
+    "wall_nc",
+    "wall_kn_sum",
+    "wall_disp",
+    "wref1",
+    "wref2",
+)
+#: both Verlet lists, ball-ball then ball-wall
+LIST_ARGS = (
+    "bb_start",
+    "bb_j",
+    "bb_fs",
+    "bb_fn",
+    "bb_ft",
+    "bb_ov",
+    "bw_start",
+    "bw_k",
+    "bw_fs",
+    "bw_fn",
+    "bw_ft",
+    "bw_ov",
+)
+
+
+def kernel_args(
+    balls: dict[str, np.ndarray],
+    walls: dict[str, np.ndarray],
+    lists: dict[str, np.ndarray],
+    n_walls: int,
+    n_balls: int,
+) -> tuple[Any, ...]:
+    """The step kernels' arguments from ``pos`` to ``n`` (``kernels.run``, ``ordered.run_sorted``,
+    ``parallel.run_par``, ``bonds.run_bonded``): ball arrays, wall count, wall arrays, lists,
+    ball count."""
+    return (
+        *(balls[k] for k in BALL_ARGS),
+        n_walls,
+        *(walls[k] for k in WALL_ARGS),
+        *(lists[k] for k in LIST_ARGS),
+        n_balls,
+    )
 
 
 def remap_ball_lists(L: dict, cur: int, n_old: int, keep: np.ndarray) -> None:
