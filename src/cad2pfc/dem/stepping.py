@@ -57,6 +57,7 @@ class SteppingMixin:
         _args: tuple | None
         _team: Team | None
         _pbuf: tuple | None
+        _cm_cache: tuple[object, np.ndarray] | None
         _bonds: BondStore | None
         radius: np.ndarray
         wall_class: np.ndarray
@@ -83,10 +84,12 @@ class SteppingMixin:
     @property
     def dt(self) -> float:
         """Length of the last step (auto/dscale) or the fixed step."""
-        mode = self._ipar[K.I_DTMODE]
+        # plain Python scalars (``item``): FISH reads ``tdel`` several times per servo step
+        mode = self._ipar.item(K.I_DTMODE)
         if mode == K.DT_FIX:
-            return float(self._par[K.P_DTVAL])
-        if mode == K.DT_AUTO and self._par[K.P_DT] == 0.0 and self.n_balls:
+            return self._par.item(K.P_DTVAL)
+        dt = self._par.item(K.P_DT)
+        if mode == K.DT_AUTO and dt == 0.0 and self.n_balls:
             f = self._field  # before the first step: the estimate from the current contact sums
             return float(
                 K.choose_dt(
@@ -103,7 +106,7 @@ class SteppingMixin:
                     self._par,
                 )
             )
-        return float(self._par[K.P_DT])
+        return dt
 
     @dt.setter
     def dt(self, value: float) -> None:
@@ -156,15 +159,27 @@ class SteppingMixin:
     # ------------------------------------------------------------------ stepping
     def _cm(self) -> np.ndarray:
         """The contact table of the kernels (``kernels`` docstring): ``contact_table`` when set,
-        else one ball class and one wall class from ``cmat`` (no inheritance)."""
-        if self.contact_table is not None:
-            return kernel_table(self.contact_table)
-        cm = np.zeros((1, 2, NCOL))
-        for r, t in enumerate(("ball-ball", "ball-facet")):
-            props = self.cmat.get(t, {})
-            for c, key in enumerate(_CMAT_KEYS):
-                cm[0, r, c] = float(props.get(key, 0.0))
-        return kernel_table(cm)
+        else one ball class and one wall class from ``cmat`` (no inheritance).  Kept while its
+        source is unchanged (compared by value: the table may be edited in place)."""
+        tab = self.contact_table
+        if tab is not None:
+            key: object = (tab.shape, tab.dtype.str, tab.tobytes())
+        else:
+            key = vals = tuple(
+                float(self.cmat.get(t, {}).get(k, 0.0))
+                for t in ("ball-ball", "ball-facet")
+                for k in _CMAT_KEYS
+            )
+        if self._cm_cache is not None and self._cm_cache[0] == key:
+            return self._cm_cache[1]
+        if tab is not None:
+            cm = kernel_table(tab)
+        else:
+            cm = np.zeros((1, 2, NCOL))
+            cm[0, :, : len(_CMAT_KEYS)] = np.reshape(vals, (2, len(_CMAT_KEYS)))
+            cm = kernel_table(cm)
+        self._cm_cache = (key, cm)
+        return cm
 
     def _update_skin(self) -> None:
         if self.skin is not None:
