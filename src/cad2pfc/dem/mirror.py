@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cad2pfc.dem import ordered as O
+from cad2pfc.dem import ordered_lists as OL
 from cad2pfc.dem.kernels import I_CUR, P_SKIN
 from cad2pfc.dem.storage import empty_lists, kernel_args
 
@@ -74,7 +75,7 @@ class Mirror:
         b, L = w._bs, w._ls
         cur = int(w._ipar[I_CUR])
         self.n = n
-        self.perm = O.cell_order(n, b["pos"], b["rad"], float(w._par[P_SKIN]))
+        self.perm = OL.cell_order(n, b["pos"], b["rad"], float(w._par[P_SKIN]))
         self.inv = np.empty(n, np.int64)
         self.inv[self.perm] = np.arange(n)
         self.b = {k: np.ascontiguousarray(b[k][:n][self.perm]) for k in FIELDS}
@@ -84,7 +85,7 @@ class Mirror:
         self.L = empty_lists(n, L["bb_j"].shape[1], L["bw_k"].shape[1])
         self._copy_lists(L, self.L, cur, self.perm, self.inv)
         self._alloc_extra()
-        O.index_lists(
+        OL.index_lists(
             n,
             self.inv,
             cur,
@@ -118,7 +119,7 @@ class Mirror:
     def _copy_lists(src: dict, dst: dict, cur: int, rowmap: np.ndarray, colmap: np.ndarray) -> None:
         n = rowmap.shape[0]
         for kind, other, cmap in (("bb", "bb_j", colmap), ("bw", "bw_k", _NOCOL)):
-            O.move_lists(
+            OL.move_lists(
                 n,
                 rowmap,
                 cmap,
