@@ -100,13 +100,22 @@ def test_deck_is_deterministic_and_carries_the_plan(make_dxf) -> None:
     kbw = s.kn * s.wall_kn / (s.kn + s.wall_kn) / WALL_CONTACTS
     w_lo, w_hi = ctx["wall_lo"], ctx["wall_hi"]
     assert f"pair_coeff 1 {w_lo}*{w_hi} hooke {kbw!r} 0.0 tangential linear_history" in a.text
-    # the hold: outer-ring walls capped at the slack, hole walls free (4 outer, 4 hole walls)
-    held = [w for w in ctx["walls"] if w["held"]]
-    assert len(held) == 4 and len(ctx["walls"]) == 8
-    assert a.text.count("variable c2p_wd") == 4
+    # the hold (round 3, as the PFC dialects): every wall, outer ring and hole, may move out of
+    # the model by at most the slack; its outward speed is capped at (slack - displacement) / dt
+    assert len(ctx["walls"]) == 8 and sum(w["outer"] for w in ctx["walls"]) == 4
     slack = plan.settings.report.max_overlap * plan.settings.packing.r_min
-    assert f"variable c2p_wd1 equal {slack!r}+" in a.text
+    assert f"variable c2p_wl atom ({slack!r}+c_c2p_dsp[1]*f_c2p_cst[2]" in a.text
+    # every wall particle carries its wall's length, normal and particle count
+    for w in ctx["walls"]:
+        assert f"(type=={w['type']})*({w['length']!r})" in a.text
+        assert f"(type=={w['type']})*({float(w['n_particles'])!r})" in a.text
+    # the global hold and the local hold (balls touching an over-stressed held wall)
     assert "set group c2p_balls diameter v_c2p_hdia" in a.text
+    assert "set group c2p_balls diameter v_c2p_ldia" in a.text
+    assert a.text.count("variable c2p_lf") == len(ctx["walls"])
+    # the stage end test: energy at most ratio x peak, and the ratio or a plateau of blocks
+    block = max(2, round(1000 / plan.settings.equilibrium.check_interval))
+    assert f"(v_c2p_nchk=={block})" in a.text and "(v_c2p_bsum>0.9*v_c2p_bprev)" in a.text
     # clay-clay: its own kn in series, and its friction
     assert f"pair_coeff 2 2 hooke {1e8!r} 0.0 tangential linear_history {1e8!r} 0.0 0.4" in a.text
     assert a.text.count("variable c2p_sig") == len(plan.geometry.walls)

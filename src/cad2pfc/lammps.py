@@ -40,6 +40,7 @@ import numpy as np
 
 from cad2pfc import __version__
 from cad2pfc.errors import RenderError
+from cad2pfc.render import PLATEAU_BLOCK_CYCLES, PLATEAU_PROGRESS
 
 if TYPE_CHECKING:  # pragma: no cover
     from cad2pfc.plan import Plan
@@ -240,30 +241,61 @@ def lammps_context(plan: Plan) -> dict[str, Any]:
     kn_bw = _series(c.kn, c.wall_kn)
     alpha = s.servo.alpha
     slack = float(s.report.max_overlap * s.packing.r_min)
-    rings = {int(w.id): int(w.ring) for w in geo.walls}
-    walls = [
-        {
-            "id": w.id,
-            "type": w.type,
-            "length": w.length,
-            "nx": w.nx,
-            "ny": w.ny,
-            "mnx": -w.nx,
-            "mny": -w.ny,
-            "n_particles": len(w.points),
-            # the servo hold (as the PFC dialects, render.py): an outer-ring wall moves out past
-            # its drawn line by at most the slack report.max_overlap x R_min; hole walls are free
-            "held": rings[w.id] == 0,
-            "slack": slack,
-            "x0": float(w.points[:, 0].mean()),
-            "y0": float(w.points[:, 1].mean()),
-            # eq. 13: G = alpha D / (N_c kn dt); the deck divides gain_c by N_c kn
-            "gain_c": alpha * w.length / dt,
-            "d_dt": w.length * dt,
-            "gain_guard": alpha * min(w.length, dguard) / (kn_bw * dt),
-        }
-        for w in lines
+    by_id = {int(w.id): w for w in geo.walls}
+    walls = []
+    for w in lines:
+        gw = by_id[w.id]
+        q1, q2 = np.asarray(gw.q1, float) + o, np.asarray(gw.q2, float) + o
+        extent = float(np.hypot(*(q2 - q1)))
+        walls.append(
+            {
+                "id": w.id,
+                "type": w.type,
+                "length": w.length,
+                "nx": w.nx,
+                "ny": w.ny,
+                "n_particles": len(w.points),
+                # the crest line (the drawn segment, particles q1 -> q2) for the local hold
+                "cx": float(q1[0]),
+                "cy": float(q1[1]),
+                "tx": float(q2[0] - q1[0]) / extent,
+                "ty": float(q2[1] - q1[1]) / extent,
+                "extent": extent,
+                "pitch": extent / max(1, len(w.points) - 1),  # particle spacing along the wall
+                "outer": int(gw.ring) == 0,
+                # eq. 13: G = alpha D / (N_c kn dt); the deck divides gain_c by N_c kn
+                "gain_c": alpha * w.length / dt,
+                "gain_guard": alpha * min(w.length, dguard) / (kn_bw * dt),
+            }
+        )
+    # per-wall constants every wall particle carries (fix store/state c2p_cst, columns in this
+    # order: D, nx, ny, alpha D / dt, guard gain, particles of its wall, outer ring); balls
+    # get the second value (no wall: D = 1 and one particle keep the formulas finite)
+    constant_keys = [
+        ("len", "length", 1.0),
+        ("nx", "nx", 0.0),
+        ("ny", "ny", 0.0),
+        ("gc", "gain_c", 0.0),
+        ("gg", "gain_guard", 0.0),
+        ("np", "n_particles", 1.0),
+        ("out", "outer", 0.0),
     ]
+    wall_constants = [
+        (
+            name,
+            [
+                [(w["type"], float(w[key])) for w in walls[i : i + EDGES_PER_VARIABLE]]
+                for i in range(0, len(walls), EDGES_PER_VARIABLE)
+            ],
+        )
+        for name, key, _ in constant_keys
+    ]
+    ball_constants = {name: v for name, _, v in constant_keys}
+    ids = [w["id"] for w in walls]
+    wall_id_chunks = [
+        ids[i : i + EDGES_PER_VARIABLE] for i in range(0, len(ids), EDGES_PER_VARIABLE)
+    ]
+    outer_length = float(sum(w["length"] for w in walls if w["outer"]))
     atoms = [
         (i + 1, 1, 2.0 * float(b[2]), c.density, float(b[0]) + o[0], float(b[1]) + o[1])
         for i, b in enumerate(balls)
@@ -342,7 +374,10 @@ def lammps_context(plan: Plan) -> dict[str, Any]:
         "damping": c.damping,
         "timestep": dt,
         "inv_dt": 1.0 / dt,
-        "any_held": any(w["held"] for w in walls),
+        "wall_constants": wall_constants,
+        "ball_constants": ball_constants,
+        "wall_id_chunks": wall_id_chunks,
+        "outer_length": outer_length,
         "skin": SKIN_FACTOR * mean_final,
         "gravity": (gx, gy),
         "gravity_on": gx != 0.0 or gy != 0.0,
@@ -353,6 +388,9 @@ def lammps_context(plan: Plan) -> dict[str, Any]:
             "ratio": s.equilibrium.ratio,
             "interval": s.equilibrium.check_interval,
             "cap": s.equilibrium.stage_cycle_cap,
+            # the stage end test's plateau blocks (render.py, templates/*/equilibrium.j2)
+            "block": max(2, round(PLATEAU_BLOCK_CYCLES / s.equilibrium.check_interval)),
+            "progress": PLATEAU_PROGRESS,
         },
         "servo": {
             "stress": s.servo.stress,
@@ -362,6 +400,7 @@ def lammps_context(plan: Plan) -> dict[str, Any]:
             "tol_abs": s.servo.tolerance * s.servo.stress,
             "max_speed": s.servo.max_speed,
             "interval": s.servo.gain_interval,
+            "interval_dt": s.servo.gain_interval * dt,
             "cap": s.servo.cycle_cap,
             "kn_guard": kn_bw,
             "d_guard": dguard,
