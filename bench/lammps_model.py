@@ -71,7 +71,7 @@ def make_drawing(folder: Path, n: int, cap_scale: float, release_scale: bool = F
     return dxf
 
 
-def run_ours(folder: Path, threads: int) -> dict:
+def run_ours(folder: Path, threads: int, check: bool = True) -> dict:
     from cad2pfc import dem
     from cad2pfc.replay import ReplayOptions, replay_script
     from cad2pfc.report.model_info import from_plan_json
@@ -89,19 +89,22 @@ def run_ours(folder: Path, threads: int) -> dict:
     t0 = time.perf_counter()
     res = replay_script(script, ReplayOptions(out_dir=folder / "pfc4"))
     print(f"replay: {res.cycles} cycles in {res.elapsed:.1f} s", file=sys.stderr, flush=True)
-    model = from_plan_json(folder / "pfc4" / "box.dat.plan.json", script="box.dat")
-    v = validate_result(res, model, folder / "pfc4" / "validate", pictures=False)
-    return {
+    row = {
         "engine": "ours",
         "procs": threads,
         "cycles": int(res.cycles),
         "seconds": float(res.elapsed),
         "process_s": time.perf_counter() - t0,
-        **_measures(v),
     }
+    if check:
+        model = from_plan_json(folder / "pfc4" / "box.dat.plan.json", script="box.dat")
+        row.update(
+            _measures(validate_result(res, model, folder / "pfc4" / "validate", pictures=False))
+        )
+    return row
 
 
-def run_lmp(folder: Path, ranks: int, budget: float | None = None) -> dict:
+def run_lmp(folder: Path, ranks: int, budget: float | None = None, check: bool = True) -> dict:
     from cad2pfc.lammps_read import read_run, run_lammps
     from cad2pfc.report.model_info import from_plan_json
     from cad2pfc.report.validate import validate_result
@@ -116,7 +119,7 @@ def run_lmp(folder: Path, ranks: int, budget: float | None = None) -> dict:
     wall = time.perf_counter() - t0
     log = (folder / "lammps" / "log.box").read_text()
     loops = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+)", log)
-    if not done:
+    if not done or not check:
         return {
             "engine": "lammps",
             "procs": ranks,
@@ -127,7 +130,7 @@ def run_lmp(folder: Path, ranks: int, budget: float | None = None) -> dict:
             "porosity": None,
             "wall_stress_error": None,
             "coordination": None,
-            "partial": True,
+            "partial": not done,
         }
     model = from_plan_json(folder / "lammps" / "in.box.plan.json", script="in.box")
     v = validate_result(
@@ -169,11 +172,28 @@ def main() -> None:
         help="LAMMPS only: stop each run after this many seconds and report the rate of the "
         "steps it ran (no validation)",
     )
+    ap.add_argument(
+        "--folder",
+        type=Path,
+        help="work in FOLDER/n<N> (kept): with --prepare the builds are written there, without it "
+        "a prepared build is reused, so the timed session does not include the build",
+    )
+    ap.add_argument("--prepare", action="store_true", help="build the drawings only (no runs)")
+    ap.add_argument(
+        "--no-validate",
+        action="store_true",
+        help="time the stepping only: no report after each run (porosity etc. left empty)",
+    )
     ap.add_argument("--child", nargs=3, metavar=("FOLDER", "ENGINE", "PROCS"))
     a = ap.parse_args()
     if a.child:
         folder, engine, procs = Path(a.child[0]), a.child[1], int(a.child[2])
-        row = run_ours(folder, procs) if engine == "ours" else run_lmp(folder, procs, a.budget)
+        check = not a.no_validate
+        row = (
+            run_ours(folder, procs, check)
+            if engine == "ours"
+            else run_lmp(folder, procs, a.budget, check)
+        )
         print(json.dumps(row))
         return
     from cad2pfc.config import load_settings
@@ -181,16 +201,26 @@ def main() -> None:
 
     rows = []
     for n in a.n:
-        folder = Path(tempfile.mkdtemp(prefix=f"c2p-model-{n}-"))
-        dxf = make_drawing(folder, n, a.cap_scale, a.scale_release)
-        st = load_settings(None, dxf)
-        for d in ("pfc4", "lammps"):
-            res = build(dxf, folder / d, st, dialect=d)
-        n_balls = res.plan.n_total
+        if a.folder:
+            folder = a.folder / f"n{n}"
+            folder.mkdir(parents=True, exist_ok=True)
+        else:
+            folder = Path(tempfile.mkdtemp(prefix=f"c2p-model-{n}-"))
+        if a.prepare or not a.folder:
+            dxf = make_drawing(folder, n, a.cap_scale, a.scale_release)
+            st = load_settings(None, dxf)
+            for d in ("pfc4", "lammps"):
+                res = build(dxf, folder / d, st, dialect=d)
+            (folder / "n_balls.txt").write_text(str(res.plan.n_total))
+        n_balls = int((folder / "n_balls.txt").read_text())
+        if a.prepare:
+            print(f"N={n_balls}: prepared in {folder}", flush=True)
+            continue
+        extra = ["--budget", str(a.budget)] if a.budget else []
+        extra += ["--no-validate"] if a.no_validate else []
         for r in a.runs:
             engine, procs = ("ours" if r.startswith("ours") else "lammps"), int(r[-1])
             env = {**os.environ, "NUMBA_NUM_THREADS": str(procs), "OMP_NUM_THREADS": "1"}
-            extra = ["--budget", str(a.budget)] if a.budget else []
             out = subprocess.run(
                 [sys.executable, __file__, "--child", str(folder), engine, str(procs), *extra],
                 capture_output=True,
@@ -215,8 +245,13 @@ def main() -> None:
             print(
                 f"N={row['n']:7d} {engine:6s} x{procs}: {row['cycles']:7d} cycles "
                 f"{row['seconds']:8.1f} s stepping ({row['process_s']:8.1f} s process) "
-                f"{row['psps']:.3g} ball-steps/s  porosity {row['porosity']:.4f} "
-                f"wall err {row['wall_stress_error']:.4f} Z {row['coordination']:.3f}",
+                f"{row['psps']:.3g} ball-steps/s"
+                + (
+                    f"  porosity {row['porosity']:.4f} wall err {row['wall_stress_error']:.4f} "
+                    f"Z {row['coordination']:.3f}"
+                    if row.get("porosity") is not None
+                    else ""
+                ),
                 flush=True,
             )
     if a.json:

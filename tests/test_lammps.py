@@ -207,3 +207,22 @@ def test_lammps_run_one_and_two_ranks(tmp_path: Path, make_dxf) -> None:
     p1 = v1.report.data["porosity"]["achieved"]
     p2 = v2.report.data["porosity"]["achieved"]
     assert abs(p1 - p2) < 0.01
+
+
+def test_local_hold_geometry_matches_the_wall_particles(make_dxf) -> None:
+    """The local hold measures each ball's overlap with the nearest particle of a wall from the
+    wall's crest line (start, tangent, particle pitch, extent) in the deck; those must be the
+    particles of the data file: particle k of wall w at start + k pitch t - r_w n."""
+    plan = plan_drawing(make_dxf(_draw), settings(**SMALL))
+    ctx = lammps_context(plan)
+    atoms = np.array([a[4:6] for a in ctx["atoms"]])
+    types = np.array([a[1] for a in ctx["atoms"]])
+    r_w = ctx["wall_radius"]
+    for w in ctx["walls"]:
+        pts = atoms[types == w["type"]]
+        k = np.arange(len(pts))[:, None]
+        t, n = np.array([w["tx"], w["ty"]]), np.array([w["nx"], w["ny"]])
+        want = np.array([w["cx"], w["cy"]]) + k * w["pitch"] * t - r_w * n
+        assert len(pts) == w["n_particles"]
+        assert np.allclose(pts, want, atol=1e-9 * w["extent"])
+        assert np.isclose(k[-1, 0] * w["pitch"], w["extent"])
