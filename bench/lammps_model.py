@@ -2,7 +2,7 @@
 
 A square drawing with a square hole, sized so the plan has about N balls (R 0.05-0.08 m,
 porosity 0.18), is built twice from one plan: the pfc4 script (replayed by our DEM, 1 thread, or
-2 threads with ``World.threads = 2``) and the lammps deck (``lmp``, or ``mpirun -np 2 lmp``).
+2 threads with ``ReplayOptions(threads=2)``, ``--threads 2``) and the lammps deck (``lmp``, or ``mpirun -np 2 lmp``).
 ``--cap-scale`` shortens every cycle cap alike (stage cap 20,000 and servo cap 30,000 by default
 x the scale) so large N finish; both engines then run the same capped schedule
 (``--scale-release`` shortens the 2,000-cycle release test by the same factor, for timings).
@@ -72,22 +72,13 @@ def make_drawing(folder: Path, n: int, cap_scale: float, release_scale: bool = F
 
 
 def run_ours(folder: Path, threads: int, check: bool = True) -> dict:
-    from cad2pfc import dem
     from cad2pfc.replay import ReplayOptions, replay_script
     from cad2pfc.report.model_info import from_plan_json
     from cad2pfc.report.validate import validate_result
 
-    if threads > 1:
-        init = dem.World.__init__
-
-        def patched(self, *a, **k):
-            init(self, *a, **k)
-            self.threads = threads
-
-        dem.World.__init__ = patched
     script = folder / "pfc4" / "box.dat"
     t0 = time.perf_counter()
-    res = replay_script(script, ReplayOptions(out_dir=folder / "pfc4"))
+    res = replay_script(script, ReplayOptions(out_dir=folder / "pfc4", threads=threads))
     print(f"replay: {res.cycles} cycles in {res.elapsed:.1f} s", file=sys.stderr, flush=True)
     row = {
         "engine": "ours",

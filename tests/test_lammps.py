@@ -17,6 +17,7 @@ ball masses read back, and the assembly reaches the report's criteria.
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -203,6 +204,16 @@ def test_lammps_run_one_and_two_ranks(tmp_path: Path, make_dxf) -> None:
         assert np.max(np.hypot(*(f - snap.force).T)) < 1e-6 * scale * 10
         assert snap.material.count("clay") > 0 and "genesis" not in snap.material
         assert d["equilibrium"]["mean_unbalanced"] < 0.01
+    # every expansion stage ended by the stage end test (docs/genesis.md 6), and the holds ran
+    for ranks in (1, 2):
+        log = (tmp_path / f"np{ranks}" / "log.t").read_text()
+        ends = re.findall(
+            r"^cad2pfc: stage (\d+) multiplier \S+ cycles (\d+) ratio \S+ end (\w+)$", log, re.M
+        )
+        assert [int(k) for k, _, _ in ends] == list(range(1, 6)), ends
+        assert all(why in ("ratio", "plateau", "cap") for _, _, why in ends)
+        assert all(why != "cap" or int(c) >= 20000 for _, c, why in ends)
+        assert re.search(r"^cad2pfc: servo \(rebalance\) (converged|capped) after", log, re.M)
     # 1 and 2 ranks: the same model (MPI changes the summation order only)
     p1 = v1.report.data["porosity"]["achieved"]
     p2 = v2.report.data["porosity"]["achieved"]
