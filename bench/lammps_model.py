@@ -2,7 +2,8 @@
 
 A square drawing with a square hole, sized so the plan has about N balls (R 0.05-0.08 m,
 porosity 0.18), is built twice from one plan: the pfc4 script (replayed by our DEM, 1 thread, or
-2 threads with ``ReplayOptions(threads=2)``, ``--threads 2``) and the lammps deck (``lmp``, or ``mpirun -np 2 lmp``).
+2 threads with ``ReplayOptions(threads=2)``, i.e. ``--threads 2``) and the lammps deck (``lmp``,
+or ``mpirun -np 2 lmp``).
 ``--cap-scale`` shortens every cycle cap alike (stage cap 20,000 and servo cap 30,000 by default
 x the scale) so large N finish; both engines then run the same capped schedule
 (``--scale-release`` shortens the 2,000-cycle release test by the same factor, for timings).
