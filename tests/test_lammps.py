@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 from conftest import rect, settings
 
+from cad2pfc import lammps, render
 from cad2pfc.lammps import WALL_CONTACTS, _crossing_terms, lammps_context, wall_particles
 from cad2pfc.pipeline import build, plan_drawing
 from cad2pfc.render import render_script
@@ -115,7 +116,11 @@ def test_deck_is_deterministic_and_carries_the_plan(make_dxf) -> None:
     assert "set group c2p_balls diameter v_c2p_ldia" in a.text
     assert a.text.count("variable c2p_lf") == len(ctx["walls"])
     # the stage end test: energy at most ratio x peak, and the ratio or a plateau of blocks
-    block = max(2, round(1000 / plan.settings.equilibrium.check_interval))
+    assert (lammps.PLATEAU_BLOCK_CYCLES, lammps.PLATEAU_PROGRESS) == (
+        render.PLATEAU_BLOCK_CYCLES,
+        render.PLATEAU_PROGRESS,
+    )
+    block = max(2, round(render.PLATEAU_BLOCK_CYCLES / plan.settings.equilibrium.check_interval))
     assert f"(v_c2p_nchk=={block})" in a.text and "(v_c2p_bsum>0.9*v_c2p_bprev)" in a.text
     # clay-clay: its own kn in series, and its friction
     assert f"pair_coeff 2 2 hooke {1e8!r} 0.0 tangential linear_history {1e8!r} 0.0 0.4" in a.text

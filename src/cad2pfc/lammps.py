@@ -40,7 +40,6 @@ import numpy as np
 
 from cad2pfc import __version__
 from cad2pfc.errors import RenderError
-from cad2pfc.render import PLATEAU_BLOCK_CYCLES, PLATEAU_PROGRESS
 
 if TYPE_CHECKING:  # pragma: no cover
     from cad2pfc.plan import Plan
@@ -61,6 +60,11 @@ SKIN_FACTOR = 0.3
 EDGES_PER_VARIABLE = 16
 #: release-test samples of kinetic energy and displacement
 RELEASE_SAMPLES = 20
+#: the stage end test's plateau blocks, as the PFC dialects' (render.PLATEAU_BLOCK_CYCLES and
+#: render.PLATEAU_PROGRESS; render imports this module, so they are repeated here and
+#: tests/test_lammps.py checks that they are equal)
+PLATEAU_BLOCK_CYCLES = 1000
+PLATEAU_PROGRESS = 0.9
 
 
 def _series(a: float, b: float) -> float:
