@@ -17,6 +17,7 @@ ball masses read back, and the assembly reaches the report's criteria.
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -24,6 +25,7 @@ import numpy as np
 import pytest
 from conftest import rect, settings
 
+from cad2pfc import lammps, render
 from cad2pfc.lammps import WALL_CONTACTS, _crossing_terms, lammps_context, wall_particles
 from cad2pfc.pipeline import build, plan_drawing
 from cad2pfc.render import render_script
@@ -100,13 +102,26 @@ def test_deck_is_deterministic_and_carries_the_plan(make_dxf) -> None:
     kbw = s.kn * s.wall_kn / (s.kn + s.wall_kn) / WALL_CONTACTS
     w_lo, w_hi = ctx["wall_lo"], ctx["wall_hi"]
     assert f"pair_coeff 1 {w_lo}*{w_hi} hooke {kbw!r} 0.0 tangential linear_history" in a.text
-    # the hold: outer-ring walls capped at the slack, hole walls free (4 outer, 4 hole walls)
-    held = [w for w in ctx["walls"] if w["held"]]
-    assert len(held) == 4 and len(ctx["walls"]) == 8
-    assert a.text.count("variable c2p_wd") == 4
+    # the hold (round 3, as the PFC dialects): every wall, outer ring and hole, may move out of
+    # the model by at most the slack; its outward speed is capped at (slack - displacement) / dt
+    assert len(ctx["walls"]) == 8 and sum(w["outer"] for w in ctx["walls"]) == 4
     slack = plan.settings.report.max_overlap * plan.settings.packing.r_min
-    assert f"variable c2p_wd1 equal {slack!r}+" in a.text
+    assert f"variable c2p_wl atom ({slack!r}+c_c2p_dsp[1]*f_c2p_cst[2]" in a.text
+    # every wall particle carries its wall's length, normal and particle count
+    for w in ctx["walls"]:
+        assert f"(type=={w['type']})*({w['length']!r})" in a.text
+        assert f"(type=={w['type']})*({float(w['n_particles'])!r})" in a.text
+    # the global hold and the local hold (balls touching an over-stressed held wall)
     assert "set group c2p_balls diameter v_c2p_hdia" in a.text
+    assert "set group c2p_balls diameter v_c2p_ldia" in a.text
+    assert a.text.count("variable c2p_lf") == len(ctx["walls"])
+    # the stage end test: energy at most ratio x peak, and the ratio or a plateau of blocks
+    assert (lammps.PLATEAU_BLOCK_CYCLES, lammps.PLATEAU_PROGRESS) == (
+        render.PLATEAU_BLOCK_CYCLES,
+        render.PLATEAU_PROGRESS,
+    )
+    block = max(2, round(render.PLATEAU_BLOCK_CYCLES / plan.settings.equilibrium.check_interval))
+    assert f"(v_c2p_nchk=={block})" in a.text and "(v_c2p_bsum>0.9*v_c2p_bprev)" in a.text
     # clay-clay: its own kn in series, and its friction
     assert f"pair_coeff 2 2 hooke {1e8!r} 0.0 tangential linear_history {1e8!r} 0.0 0.4" in a.text
     assert a.text.count("variable c2p_sig") == len(plan.geometry.walls)
@@ -194,7 +209,36 @@ def test_lammps_run_one_and_two_ranks(tmp_path: Path, make_dxf) -> None:
         assert np.max(np.hypot(*(f - snap.force).T)) < 1e-6 * scale * 10
         assert snap.material.count("clay") > 0 and "genesis" not in snap.material
         assert d["equilibrium"]["mean_unbalanced"] < 0.01
+    # every expansion stage ended by the stage end test (docs/genesis.md 6), and the holds ran
+    for ranks in (1, 2):
+        log = (tmp_path / f"np{ranks}" / "log.t").read_text()
+        ends = re.findall(
+            r"^cad2pfc: stage (\d+) multiplier \S+ cycles (\d+) ratio \S+ end (\w+)$", log, re.M
+        )
+        assert [int(k) for k, _, _ in ends] == list(range(1, 6)), ends
+        assert all(why in ("ratio", "plateau", "cap") for _, _, why in ends)
+        assert all(why != "cap" or int(c) >= 20000 for _, c, why in ends)
+        assert re.search(r"^cad2pfc: servo \(rebalance\) (converged|capped) after", log, re.M)
     # 1 and 2 ranks: the same model (MPI changes the summation order only)
     p1 = v1.report.data["porosity"]["achieved"]
     p2 = v2.report.data["porosity"]["achieved"]
     assert abs(p1 - p2) < 0.01
+
+
+def test_local_hold_geometry_matches_the_wall_particles(make_dxf) -> None:
+    """The local hold measures each ball's overlap with the nearest particle of a wall from the
+    wall's crest line (start, tangent, particle pitch, extent) in the deck; those must be the
+    particles of the data file: particle k of wall w at start + k pitch t - r_w n."""
+    plan = plan_drawing(make_dxf(_draw), settings(**SMALL))
+    ctx = lammps_context(plan)
+    atoms = np.array([a[4:6] for a in ctx["atoms"]])
+    types = np.array([a[1] for a in ctx["atoms"]])
+    r_w = ctx["wall_radius"]
+    for w in ctx["walls"]:
+        pts = atoms[types == w["type"]]
+        k = np.arange(len(pts))[:, None]
+        t, n = np.array([w["tx"], w["ty"]]), np.array([w["nx"], w["ny"]])
+        want = np.array([w["cx"], w["cy"]]) + k * w["pitch"] * t - r_w * n
+        assert len(pts) == w["n_particles"]
+        assert np.allclose(pts, want, atol=1e-9 * w["extent"])
+        assert np.isclose(k[-1, 0] * w["pitch"], w["extent"])
