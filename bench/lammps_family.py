@@ -2,15 +2,15 @@
 
 Each member of ``tests/family.py``'s ``generated(seed, count, n_range)`` (drawings nobody tuned:
 convex and concave outlines, holes, curved edges, material zones, porosity 0.15-0.25) is built
-twice from one plan, ``cad2pfc build -d pfc4`` and ``-d lammps``, with the member's own settings
+from one plan as ``cad2pfc build -d pfc4`` and ``-d lammps``, with the member's own settings
 file (porosity and radii only) and every other setting at its default. The pfc4 script is
-replayed by our DEM; the deck is run by ``lmp`` (``--ranks K``: ``mpirun -np K``). Both are
-read into the same validation report. Per member: N, the porosity of each engine, the worst wall
-stress error (against the required stress) of each, the coordination of each, and the issue's
-three agreement criteria: porosity within 0.005, every wall within 5 % of the required stress in
-both, coordination within 5 %.
+replayed by our DEM; the deck is run by ``lmp`` on each of ``--ranks K ...`` (``mpirun -np K``
+for K > 1, one build and run per K). All are read into the same validation report. Per member
+and K: N, the porosity of each engine, the worst wall stress error (against the required
+stress) of each, the coordination of each, and the issue's three agreement criteria: porosity
+within 0.005, every wall within 5 % of the required stress in both, coordination within 5 %.
 
-    python bench/lammps_family.py --seed 16 --count 6 --n-range 200 2000 --json out.json
+    python bench/lammps_family.py --seed 16 --count 6 --n-range 200 2000 --ranks 1 2 --json f.json
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def _measures(v) -> dict:
     }
 
 
-def run_member(member, folder: Path, ranks: int) -> dict:
+def run_member(member, folder: Path, ranks: tuple[int, ...]) -> dict:
     from family import write_member
 
     from cad2pfc.lammps_read import read_lammps_deck
@@ -65,44 +65,50 @@ def run_member(member, folder: Path, ranks: int) -> dict:
         pictures=False,
     )
     row["ours"] = {**_measures(v), "seconds": time.perf_counter() - t0}
-    t0 = time.perf_counter()
-    out = folder / member.name / "lammps"
-    lres = build(dxf, out, st, dialect="lammps")
-    model = from_plan_json(out / f"{lres.script.name}.plan.json", script=lres.script.name)
-    run = read_lammps_deck(lres.script, model, ranks=ranks)
-    lv = validate_result(run, model, out / "validate", pictures=False)
-    row["lammps"] = {**_measures(lv), "seconds": time.perf_counter() - t0}
-    row["lammps"]["stop"] = run.stop_reason
-    o, m = row["ours"], row["lammps"]
-    row["agree"] = {
-        "porosity": abs(o["porosity"] - m["porosity"]) <= POROSITY_AGREE,
-        "walls": o["wall_stress_error"] <= WALL_AGREE and m["wall_stress_error"] <= WALL_AGREE,
-        "coordination": abs(m["coordination"] - o["coordination"]) / o["coordination"]
-        <= COORD_AGREE,
-    }
+    for k in ranks:
+        t0 = time.perf_counter()
+        out = folder / member.name / f"lammps-np{k}"
+        lres = build(dxf, out, st, dialect="lammps")
+        model = from_plan_json(out / f"{lres.script.name}.plan.json", script=lres.script.name)
+        run = read_lammps_deck(lres.script, model, ranks=k)
+        lv = validate_result(run, model, out / "validate", pictures=False)
+        m = {**_measures(lv), "seconds": time.perf_counter() - t0, "stop": run.stop_reason}
+        o = row["ours"]
+        m["agree"] = {
+            "porosity": abs(o["porosity"] - m["porosity"]) <= POROSITY_AGREE,
+            "walls": o["wall_stress_error"] <= WALL_AGREE and m["wall_stress_error"] <= WALL_AGREE,
+            "coordination": abs(m["coordination"] - o["coordination"]) / o["coordination"]
+            <= COORD_AGREE,
+        }
+        row[f"lammps_np{k}"] = m
     return row
 
 
-def table(rows: list[dict]) -> str:
-    """The markdown table of bench/README.md."""
+def table(rows: list[dict], ranks: tuple[int, ...]) -> str:
+    """The markdown table of docs/lammps.md: one row per member and LAMMPS rank count."""
     pf = {True: "pass", False: "FAIL"}
     out = [
-        "| drawing | N | porosity ours / LAMMPS | Δn | worst wall error ours / LAMMPS "
+        "| drawing | N | ranks | porosity ours / LAMMPS | Δn | worst wall error ours / LAMMPS "
         "| coordination ours / LAMMPS | ΔZ | porosity ≤ 0.005 | walls ≤ 5 % | ΔZ ≤ 5 % "
         "| report fails ours / LAMMPS |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        o, m, a = r["ours"], r["lammps"], r["agree"]
-        dz = (m["coordination"] - o["coordination"]) / o["coordination"]
-        out.append(
-            f"| {r['name']} | {r['n']:,} | {o['porosity']:.4f} / {m['porosity']:.4f} "
-            f"| {m['porosity'] - o['porosity']:+.4f} "
-            f"| {100 * o['wall_stress_error']:.1f} % / {100 * m['wall_stress_error']:.1f} % "
-            f"| {o['coordination']:.3f} / {m['coordination']:.3f} | {100 * dz:+.1f} % "
-            f"| {pf[a['porosity']]} | {pf[a['walls']]} | {pf[a['coordination']]} "
-            f"| {', '.join(o['failed']) or '-'} / {', '.join(m['failed']) or '-'} |"
-        )
+        o = r["ours"]
+        for k in ranks:
+            m = r.get(f"lammps_np{k}")
+            if m is None:
+                continue
+            a = m["agree"]
+            dz = (m["coordination"] - o["coordination"]) / o["coordination"]
+            out.append(
+                f"| {r['name']} | {r['n']:,} | {k} | {o['porosity']:.4f} / {m['porosity']:.4f} "
+                f"| {m['porosity'] - o['porosity']:+.4f} "
+                f"| {100 * o['wall_stress_error']:.1f} % / {100 * m['wall_stress_error']:.1f} % "
+                f"| {o['coordination']:.3f} / {m['coordination']:.3f} | {100 * dz:+.1f} % "
+                f"| {pf[a['porosity']]} | {pf[a['walls']]} | {pf[a['coordination']]} "
+                f"| {', '.join(o['failed']) or '-'} / {', '.join(m['failed']) or '-'} |"
+            )
     return "\n".join(out)
 
 
@@ -112,7 +118,7 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=6)
     ap.add_argument("--n-range", type=int, nargs=2, default=[200, 2000])
     ap.add_argument("--only", type=int, nargs="*", help="member indices to run (default all)")
-    ap.add_argument("--ranks", type=int, default=1)
+    ap.add_argument("--ranks", type=int, nargs="+", default=[1], help="LAMMPS rank counts")
     ap.add_argument("--folder", type=Path)
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
@@ -125,7 +131,7 @@ def main() -> None:
         if a.only and i not in a.only:
             continue
         try:
-            row = run_member(mem, folder, a.ranks)
+            row = run_member(mem, folder, tuple(a.ranks))
         except Exception as exc:  # one line per member that could not run, then go on
             print(f"{mem.name}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
             continue
@@ -133,7 +139,7 @@ def main() -> None:
         print(json.dumps(row), flush=True)
         if a.json:
             a.json.write_text(json.dumps(rows, indent=1))
-    print(table(rows))
+    print(table(rows, tuple(a.ranks)))
 
 
 if __name__ == "__main__":

@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -45,9 +47,20 @@ def is_lammps_deck(script: Path) -> bool:
 
 
 def run_lammps(
-    deck: Path, ranks: int = 1, lmp: str | None = None, timeout: float | None = None
+    deck: Path,
+    ranks: int = 1,
+    lmp: str | None = None,
+    timeout: float | None = None,
+    stall: float | None = None,
 ) -> float:
-    """Run ``deck`` with LAMMPS in its folder (``mpirun -np ranks`` when ranks > 1); seconds."""
+    """Run ``deck`` with LAMMPS in its folder (``mpirun -np ranks`` when ranks > 1); seconds.
+
+    ``timeout``: wall seconds for the whole run (then ``subprocess.TimeoutExpired``);
+    ``stall``: seconds without the log growing (the deck flushes it at the end of every run
+    command, at most a few hundred cycles apart), then :class:`ScriptError` naming the last
+    step logged: a run stuck in an MPI collective (one rank stopped on an error the others
+    never reach) spins without output, where a slow run on a loaded machine still logs. Both
+    stop mpirun and every rank."""
     import time
 
     exe = lmp or os.environ.get("LMP", "lmp")
@@ -67,24 +80,39 @@ def run_lammps(
         cmd = [*mpi, "--mca", "mpi_yield_when_idle", "1", "-np", str(ranks), *cmd]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     t0 = time.perf_counter()
-    # its own process group, so a timeout or Ctrl-C stops mpirun and every rank it started
-    p = subprocess.Popen(
-        cmd,
-        cwd=Path(deck).parent,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    try:
-        _, stderr = p.communicate(timeout=timeout)
-    except BaseException:  # TimeoutExpired, KeyboardInterrupt
-        os.killpg(p.pid, signal.SIGTERM)
-        p.communicate()
-        raise
+    # its own process group, so a timeout or Ctrl-C stops mpirun and every rank it started;
+    # stderr to a file (a pipe nobody reads while LAMMPS runs could fill and block it)
+    log = Path(deck).parent / names["log"]
+    with tempfile.TemporaryFile("w+") as err_file:
+        p = subprocess.Popen(
+            cmd,
+            cwd=Path(deck).parent,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=err_file,
+            text=True,
+            start_new_session=True,
+        )
+        try:
+            why = _watch(p, log, t0, timeout, stall)
+        except BaseException:  # KeyboardInterrupt
+            why = "interrupted"
+            raise
+        finally:
+            if why:
+                os.killpg(p.pid, signal.SIGTERM)
+                p.wait()
+        err_file.seek(0)
+        stderr = err_file.read()
+    if why.startswith("timeout"):
+        raise subprocess.TimeoutExpired(cmd, timeout or 0.0)
+    if why:
+        steps = re.findall(r"^\s+(\d+)\s+\d+\s", log.read_text(errors="replace"), re.M)
+        raise ScriptError(
+            f"{deck}: LAMMPS on {ranks} rank(s) stopped by cad2pfc: {why}; last logged step "
+            f"{steps[-1] if steps else 'none'} ({names['log']})"
+        )
     if p.returncode != 0:
-        log = Path(deck).parent / names["log"]
         tail = log.read_text(errors="replace")[-600:] if log.is_file() else stderr[-600:]
         err = [ln for ln in tail.splitlines() if ln.startswith("ERROR")]
         raise ScriptError(
@@ -92,6 +120,29 @@ def run_lammps(
             f"{err[-1] if err else tail.strip()[-300:]}"
         )
     return time.perf_counter() - t0
+
+
+def _watch(
+    p: subprocess.Popen[str], log: Path, t0: float, timeout: float | None, stall: float | None
+) -> str:
+    """Wait for ``p``; '' when it ended, else why it was given up (timeout or stalled log)."""
+    import time
+
+    size, seen = -1, time.perf_counter()
+    while p.poll() is None:
+        try:
+            p.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            pass
+        now = time.perf_counter()
+        grown = log.stat().st_size if log.is_file() else -1
+        if grown != size:
+            size, seen = grown, now
+        if timeout is not None and now - t0 > timeout:
+            return "timeout"
+        if stall is not None and now - seen > stall:
+            return f"no output for {stall:g} s (stalled)"
+    return ""
 
 
 def _dump(path: Path) -> tuple[int, list[str], np.ndarray]:
