@@ -102,3 +102,48 @@ def test_ambiguous_or_incomplete_deformability_is_refused_with_its_line(
     p.write_text("model new\nmodel domain extent -2 2\n" + line)
     with pytest.raises(Cad2PfcError, match=r"bad\.p2dat:3"):
         replay_script(p, ReplayOptions())
+
+
+def test_cmat_apply_with_deformability_makes_the_normal_force_kn_times_overlap_at_once(
+    tmp_path: Path,
+) -> None:
+    """Why the JN6 biaxial chain springs apart at ``3jiaojiaojie.dat:6-10`` (issue 13).
+
+    Itasca's linear model page (PFC 7.0 manual, copy funj-student/itasca-docs-cn@1f89717
+    ``doc/common/contactmodel/linear/doc/manual/cmlinear.html``): eq. (5) "F_n^l = k_n g_s,
+    g_s < 0 ... M_l = 0 (absolute update)"; property table "lin_mode ... 0: update is absolute",
+    default 0; note "When M_l = 0, the normal component of the linear force is automatically
+    overwritten at the next force-displacement calculation"; eq. (17) the deformability method
+    "k_n := A E*/L ... A = 2 r t, 2D (t = 1), r = min(R1, R2) ball-ball, R1 ball-facet; L = R1 +
+    R2 ball-ball, R1 ball-facet". So an overlap made under kn = 1e7 carries kn_new x overlap one
+    step after ``contact cmat apply`` with ``emod 1e9`` (ball-ball 1e9, ball-facet 2e9: a
+    200-fold jump of the wall stress of a sample servoed at kn 1e7, as in that chain).
+    """
+    text = (
+        "model new\nmodel domain extent -2 2\n"
+        "contact cmat default model linear property kn 1e7 ks 1e7\n"
+        "wall create vertices -1 -0.095 1 -0.095 id 1\n"
+        "ball create id 1 position 0 0 radius 0.1\nball create id 2 position 0.19 0 radius 0.1\n"
+        "ball attribute density 1000\nball fix velocity spin\n"
+        "fish define report\n  loop foreach local c contact.list\n"
+        "    io.out(type.pointer(c) + ' ' + string(contact.force.normal(c)))\n"
+        "  endloop\nend\nmodel cycle 1\n[report]\n"
+        "contact cmat default type ball-ball model linear method deform emod 1e9 kratio 1.5\n"
+        "contact cmat default type ball-facet model linear method deform emod 1e9 kratio 1.5\n"
+        "contact cmat apply\nmodel cycle 1\n[report]\n"
+    )
+    res = _run(tmp_path, text)
+
+    def forces(lines: list[str]) -> dict[str, list[float]]:
+        out: dict[str, list[float]] = {}
+        for line in lines:
+            typ, f = line.split()
+            out.setdefault(typ, []).append(float(f))
+        return out
+
+    fb, fa = forces(res.output[:3]), forces(res.output[3:])
+    # overlaps: ball-ball 0.01, each ball on the wall 0.005
+    assert fb["ball-ball"] == pytest.approx([1e7 * 0.01])
+    assert fb["ball-facet"] == pytest.approx([1e7 * 0.005] * 2)
+    assert fa["ball-ball"] == pytest.approx([1e9 * 0.01])
+    assert fa["ball-facet"] == pytest.approx([2e9 * 0.005] * 2)
