@@ -186,8 +186,10 @@ class ContactIntrinsics:
         """Row of a found contact that is not active now: while its pieces still touch (gap <= 0,
         the contacts PFC holds: rule 6; e.g. before the first force pass) it is read as an
         inactive contact with no force (Itasca's linear model: "inactive contacts skip the
-        force-displacement law"); once they have separated it is refused, since when PFC deletes
-        a separated contact is not documented."""
+        force-displacement law"); once they have separated it is refused: PFC deletes a contact
+        "when the conformal surfaces [the pieces' extents, widened by a tolerance] no longer
+        overlap" (PFC 7.0 "35.0 - Create/delete Contacts", copy funj-student/itasca-docs-cn
+        ``.../pfc_formulation/update_contacts.html``), a tolerance the replay does not model."""
         from cad2pfc.dem.contacts import _series, cmat_props
         from cad2pfc.replay.commands.cmat import geometric_contacts
 
