@@ -111,7 +111,7 @@ class ContactIntrinsics:
         if w.n_bonds:
             b = w.bond_state()
             snap = self._contacts[1]
-            where = {}
+            where: dict[tuple[int, int], int] = {}
             for k in range(len(snap)):
                 if not snap.is_wall[k]:
                     where[(int(snap.i[k]), int(snap.j[k]))] = k
@@ -127,11 +127,11 @@ class ContactIntrinsics:
                 f = (float(fs * -n[1]), float(fs * n[0]))  # fs along t = (-n_y, n_x), on bj
                 a, c = int(ids[bi]), int(ids[bj])
                 pairs[(False, min(a, c), max(a, c))] = (float(fn), f, bi, bj)
-                k = where.get((bi, bj))
-                if k is not None:
-                    rows[k] = (float(fn), f)
-                elif (k := where.get((bj, bi))) is not None:
-                    rows[k] = (float(fn), (-f[0], -f[1]))
+                fwd, rev = where.get((bi, bj)), where.get((bj, bi))
+                if fwd is not None:
+                    rows[fwd] = (float(fn), f)
+                elif rev is not None:  # the row's end2 is bi: the force on it is -f
+                    rows[rev] = (float(fn), (-f[0], -f[1]))
         got = self._clists["@bonded"] = (rows, pairs)
         return got
 
