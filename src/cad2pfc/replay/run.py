@@ -186,6 +186,7 @@ class Replayer(CyclingMixin):
         self.bonds: list[dict[str, Any]] = []
         self.bond_state: dict[str, Any] | None = None  # commands/bonds.py bookkeeping
         self.cmat_state: tuple[Any, Any] | None = None  # commands/cmat.py: (world, State)
+        self.named_ranges: dict[str, Any] = {}  # commands/ranges.py: name -> Range
         self.version = getattr(self, "version", 0) + 1  # never reused: index caches key on it
         self.host.structure_changed()
         self._wrows: dict[int, list[int]] | None = None

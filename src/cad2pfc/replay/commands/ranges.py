@@ -11,8 +11,19 @@ Elements (both dialects; keywords may be shortened to a unique prefix):
   number pairs; balls only; jiangnan030-del/pfc-codex-skills@743a111 .../ucs/3liewen.dat:29
   ``ball delete range polygon vertices @pos1 @pos2 @pos3 @pos4``)
 * ``name 'n'``                      walls with that name (PFC7)
-* a trailing ``not`` negates the element before it; ``any`` combines elements with OR instead of
-  AND.
+* ``nrange s`` / ``named-range s``  the named range ``s`` (``range name s ...`` in PFC 5,
+  ``model range create s ...`` in PFC 6+), as one element (a trailing ``not`` negates all of it)
+* a trailing ``not`` negates the element before it; ``any`` (PFC 5 and 7 also ``union``) combines
+  elements with OR instead of AND.
+
+Named ranges: Itasca ``model range`` (PFC 7.0 manual, copy funj-student/itasca-docs-cn@13a9280
+``doc/common/kernel/doc/manual/model/commands/cmd_model.range.html``): "Create/delete a named
+range. Creating a named range 'pre-defines' a range that, subsequently, can be applied ... using
+the named-range keyword in a command's range phrase", its example ``zone cmodel assign
+mohr-coulomb range union named-range 'sw corner' named-range 'nw corner'`` (both corners: union
+is OR); the PFC 5 spelling JN6 ``legacy-basics-reference/012-range-name.p2dat:17,26`` ``range name
+bookends union x 0 200 x 800 1000`` / ``ball delete range nrange bookends not group middle not``.
+A named range is looked up when a command uses it, and kept in saves (``commands/saves.py``).
 
 Positions are ball centres in script coordinates (metres).
 """
@@ -40,7 +51,8 @@ ELEMENTS = spellings(
     "polygon",
     "name",
     "not",
-    "any",
+    ("any", "union"),
+    ("nrange", "named-range"),
     ("contact", "contact-type"),
 )
 
@@ -110,7 +122,27 @@ def parse_range(a: Args) -> Range:
         elif kind == "contact":
             a.try_keyword("type")
             elems.append(Element("contact", (a.string().lower(),)))
+        elif kind == "nrange":
+            elems.append(Element("nrange", (a.string("a named range").lower(),)))
     return Range(tuple(elems), union)
+
+
+def define_range(a: Args) -> None:
+    """``s <range elements>`` after ``range name`` (PFC 5) / ``model range create`` (PFC 6+)."""
+    rp = a.ctx
+    name = a.string("a range name").lower()
+    rng = parse_range(a)
+    if rng.empty:
+        raise a.error(f"named range '{name}' needs one or more range elements")
+    rp.named_ranges[name] = rng
+
+
+def named(rp: Replayer, name: str) -> Range:
+    """The named range ``name`` (module docstring); an unknown name is an error with its line."""
+    got = rp.named_ranges.get(name)
+    if got is None:
+        raise ReplayError(f"range nrange '{name}': no such named range", where=rp.where.at())
+    return got
 
 
 def ball_rows(rng: Range, rp: Replayer) -> np.ndarray:
@@ -160,6 +192,8 @@ def ball_mask(rng: Range, rp: Replayer) -> np.ndarray:
             m = _inside(np.asarray(el.values).reshape(-1, 2), w.pos[:n])
         elif el.kind == "contact":
             m = np.ones(n, dtype=bool)
+        elif el.kind == "nrange":
+            m = ball_mask(named(rp, el.values[0]), rp)
         else:  # name: balls have no names
             m = np.zeros(n, dtype=bool)
         masks.append(~m if el.negate else m)
@@ -194,6 +228,8 @@ def wall_mask(rng: Range, rp: Replayer) -> np.ndarray:
             raise ReplayError(
                 "range polygon selects balls only here, not walls", where=rp.where.at()
             )
+        elif el.kind == "nrange":
+            m = wall_mask(named(rp, el.values[0]), rp)
         else:
             m = np.ones(len(ids), dtype=bool)
         masks.append(~m if el.negate else m)

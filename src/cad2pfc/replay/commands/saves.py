@@ -33,6 +33,7 @@ from cad2pfc.replay.commands.bonds import book as bond_book
 from cad2pfc.replay.commands.bonds import restore as bond_restore
 from cad2pfc.replay.commands.cmat import book as cmat_book
 from cad2pfc.replay.commands.cmat import restore as cmat_restore
+from cad2pfc.replay.commands.ranges import Element, Range
 from cad2pfc.replay.fish.builtins import FishArray, FishMap, FishVector
 from cad2pfc.replay.fish.lexer import SourceLine
 from cad2pfc.replay.host.contacts import Pointer
@@ -153,6 +154,10 @@ def _book(rp: Replayer) -> dict[str, Any]:
         "bonds": bond_book(rp),  # contact bonds (commands/bonds.py)
         "fish": _fish_book(rp),
         "callbacks": [[f, int(n)] for f, n in rp.callbacks],
+        "named_ranges": {  # commands/ranges.py: name -> [elements, union]
+            k: [[[e.kind, list(e.values), e.negate] for e in r.elements], r.union]
+            for k, r in rp.named_ranges.items()
+        },
         "seed": rp.seed,
         "rng": rp.rng.bit_generator.state,
     }
@@ -286,6 +291,10 @@ def restore(rp: Replayer, name: str) -> None:
     rp.default_damp = float(book["default_damp"])
     rp.next_facet = int(book["next_facet"])
     rp.callbacks = [(str(f), int(n)) for f, n in book.get("callbacks", [])]
+    rp.named_ranges = {
+        k: Range(tuple(Element(e[0], tuple(e[1]), bool(e[2])) for e in els), bool(un))
+        for k, (els, un) in book.get("named_ranges", {}).items()
+    }
     rp.seed = book.get("seed", rp.seed)
     if "rng" in book:
         rp.rng.bit_generator.state = book["rng"]

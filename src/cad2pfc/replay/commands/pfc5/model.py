@@ -23,6 +23,7 @@ PFC 5.0                        handled as (PFC 6/7)
 ``solve ...``                  ``model solve ...`` (``fishhalt`` = ``fish-halt``, ``ar`` = ...)
 ``save name`` / ``restore|res``  ``model save`` / ``model restore``
 ``call f`` / ``return``        ``program call`` / ``program return``
+``range name s ...``           ``model range create s ...``
 ``pause``, ``plot``            no effect on the model (skipped)
 =============================  ======================================
 
@@ -37,6 +38,7 @@ from cad2pfc.replay.commands.actions import Step
 from cad2pfc.replay.commands.args import Args, Handler, spellings, unsupported, with_words
 from cad2pfc.replay.commands.pfc7 import model as p7
 from cad2pfc.replay.commands.pfc7.bodies import _ball, _wall
+from cad2pfc.replay.commands.ranges import define_range
 from cad2pfc.replay.commands.shared import ONOFF as C_ONOFF
 from cad2pfc.replay.fish.lexer import Token
 
@@ -135,6 +137,12 @@ def _noop(a: Args) -> None:
     a.rest()
 
 
+def _range(a: Args) -> None:
+    """PFC 5 ``range name s <range elements>`` (:mod:`..ranges`, named ranges)."""
+    a.keyword(spellings("name"))
+    define_range(a)
+
+
 COMMANDS: dict[str, Handler] = {
     "new": _as(p7._model, "new"),
     "title": _noop,
@@ -157,6 +165,7 @@ COMMANDS: dict[str, Handler] = {
     "measure": upkeep.measure,
     "list": upkeep.fish_list,
     "calm": _as(p7._model, "calm"),
+    "range": _range,
 }
 SPELLINGS: dict[str, str] = {name: name for name in COMMANDS}
 SPELLINGS.update({"cyc": "cycle", "res": "restore", "hist": "history"})

@@ -30,6 +30,7 @@ from cad2pfc.replay.commands import shared as C
 from cad2pfc.replay.commands.actions import CallFile, Return, Step
 from cad2pfc.replay.commands.args import Args, Handler, spellings, unsupported, with_words
 from cad2pfc.replay.commands.pfc7.bodies import _ball, _wall
+from cad2pfc.replay.commands.ranges import define_range
 
 if TYPE_CHECKING:  # pragma: no cover
     from cad2pfc.replay.run import Replayer
@@ -55,6 +56,7 @@ MODEL_KW = spellings(
     "orientation-tracking",
     "deterministic",
     "clean",
+    "range",
 )
 SOLVE_KW = spellings(
     "ratio-average",
@@ -77,6 +79,12 @@ def _model(a: Args) -> Step | None:
     sub = a.keyword(MODEL_KW)
     if sub == "new":
         return rp.reset_model
+    if sub == "range":  # named ranges (commands/ranges.py)
+        if a.keyword(spellings("create", "delete")) == "create":
+            define_range(a)
+        else:
+            rp.named_ranges.pop(a.string("a range name").lower(), None)
+        return None
     if sub in ("title", "list", "configure"):
         a.rest()
         return None
