@@ -89,5 +89,8 @@ def test_generate_cubic_fills_the_box(tmp_path: Path) -> None:
     assert w.n_balls == 8 and set(w.radius[:8]) == {0.5}
     assert sorted(set(np.round(w.pos[:8, 0], 12))) == [-1.5, -0.5, 0.5, 1.5]
     assert sorted(set(np.round(w.pos[:8, 1], 12))) == [-0.5, 0.5]
-    with pytest.raises(Exception, match=r"s\.p2dat:4: ball generate cubic: the packing needs 8"):
-        run(tmp_path, HEAD + "ball generate radius 0.5 0.8 box -2 2 -1 1 cubic id 1 5\n")
+    # "Specifying idhi does not affect the behavior of cubic or hexagonal"; "Ball IDs are chosen
+    # sequentially" from idlow (same page, id keyword; 002-ball-generate.p2dat:8-13 ``cubic ...
+    # id 1 500`` on a box that holds 14,400)
+    w = run(tmp_path, HEAD + "ball generate radius 0.5 0.8 box -2 2 -1 1 cubic id 3 5\n").world
+    assert sorted(w.ball_id[: w.n_balls].tolist()) == list(range(3, 11))

@@ -281,13 +281,11 @@ def _cubic(
     nx, ny = int((x1 - x0) / (2 * r) + 1e-9), int((y1 - y0) / (2 * r) + 1e-9)
     if nx * ny > 10_000_000:
         raise C.fail(rp, f"ball generate cubic: {nx * ny} balls is more than the limit 10000000")
-    if ids is not None and ids[1] - ids[0] + 1 < nx * ny:
-        # what PFC does when the id range is shorter than the packing is not documented
-        raise C.fail(
-            rp,
-            f"ball generate cubic: the packing needs {nx * ny} balls, the id range "
-            f"{ids[0]}..{ids[1]} holds {ids[1] - ids[0] + 1}",
-        )
+    # ``id idlow idhi``: "the ID of the first generated ball is set to idlow ... If idhi is
+    # specified, it is used to compute the number of balls to generate. Ball IDs are chosen
+    # sequentially. Specifying idhi does not affect the behavior of cubic or hexagonal" (PFC 7.0
+    # cmd_ball.generate.html, copy funj-student/itasca-docs-cn@13a9280): the whole packing is
+    # made, ids from idlow on (``start``), whatever idhi.
     gx, gy = np.meshgrid(x0 + r + 2 * r * np.arange(nx), y0 + r + 2 * r * np.arange(ny))
     n = nx * ny
     C.add_balls(
