@@ -187,6 +187,7 @@ end
 cycle 10 calm 5
 solve ar 1e-3
 calm
+range name left x 0 0.5
 clean all
 measure create position 0.5 0.5 radius 0.1 id 1
 list @mon

@@ -191,7 +191,7 @@ class ContactIntrinsics:
         overlap" (PFC 7.0 "35.0 - Create/delete Contacts", copy funj-student/itasca-docs-cn
         ``.../pfc_formulation/update_contacts.html``), a tolerance the replay does not model."""
         from cad2pfc.dem.contacts import _series, cmat_props
-        from cad2pfc.replay.commands.cmat import geometric_contacts
+        from cad2pfc.replay.touching import geometric_contacts
 
         rows = self._clists.setdefault("@inactive", {})
         if pair in rows:
@@ -269,7 +269,7 @@ class ContactIntrinsics:
 
     def _contact_find(self, args: list) -> Pointer | None:
         """``contact.find(type, id)`` / ``contact.find(type, id1, id2)`` (module docstring)."""
-        from cad2pfc.replay.commands.cmat import geometric_contacts
+        from cad2pfc.replay.touching import geometric_contacts
 
         typ = str(args[0]).lower() if args else ""
         if len(args) not in (2, 3) or typ not in ("ball-ball", "ball-facet"):
