@@ -433,35 +433,3 @@ def test_genesis_friction_then_material_friction(dialect):
     else:
         assert "fric 0.05 inheritance" in genesis and "'fric' 0.4 range group 'sand'" in materials
     assert "fric 0.4" not in genesis
-
-
-@pytest.mark.parametrize("interval", [100, 25, 7])
-def test_local_hold_acts_several_times_per_servo_check(interval: int) -> None:
-    """The local hold of a held HOLE wall acts LOCAL_HOLD_ACTS times per servo check interval
-    (docs/genesis.md section 10: once per interval, the force chain on a held hole wall rebuilt
-    the overlap-bounded shrink before the next act, so g11/g19 ended at 1.33/1.15 x the required
-    stress): the servo loop cycles the interval in blocks and calls c2p_lhold on the hole walls
-    only (c2p_lfirst = c2p_nouter + 1) after each; the outer ring still acts once per check."""
-    from cad2pfc.render import LOCAL_HOLD_ACTS
-
-    plan = hand_plan()
-    plan.settings = dataclasses.replace(
-        plan.settings, servo=dataclasses.replace(plan.settings.servo, gain_interval=interval)
-    )
-    sv = script_context(plan, "pfc7")["servo"]
-    every, acts, rest = sv["hold_every"], sv["hold_acts"], sv["hold_rest"]
-    assert every * acts + rest == interval and 0 <= rest < every
-    assert acts >= min(LOCAL_HOLD_ACTS, interval)
-    for dialect, cyc in (("pfc4", "cycle"), ("pfc7", "model cycle")):
-        text = render_script(plan, dialect).text
-        loop = re.search(
-            r"loop (?:local ka|c2p_hk) \(1, (\d+)\)\n\s+command\n\s+"
-            + cyc
-            + r" (\d+)\n\s+end_command\n\s+if c2p_nbkh > 0 then\n"
-            r"\s+c2p_lfirst = c2p_nouter \+ 1\n\s+c2p_lhold\n\s+c2p_lfirst = 1\n",
-            text,
-        )
-        assert loop is not None, dialect
-        assert (int(loop.group(1)), int(loop.group(2))) == (acts, every)
-        assert (f"{cyc} {rest}\n" in text) == (rest > 0)
-        assert f"c2p_cyc = c2p_cyc + {interval}" in text

@@ -59,18 +59,6 @@ GAIN_REFRESH_CYCLES = 1000
 # above PLATEAU_PROGRESS times the previous block's (less than 10 % progress) is a plateau
 PLATEAU_BLOCK_CYCLES = 1000
 PLATEAU_PROGRESS = 0.9
-# local hold of a held wall (templates/*/servo.j2, c2p_lhold): it acts this many times per servo
-# check interval, each time by at most the ball's overlap with the wall; once per interval the
-# force chain on a held hole wall rebuilt the shrink before the next act (docs/genesis.md, 10)
-LOCAL_HOLD_ACTS = 10
-
-
-def _hold_acts(interval: int) -> dict[str, int]:
-    """Split the servo check interval into ``hold_acts`` blocks of ``hold_every`` cycles (plus
-    ``hold_rest``), after each of which the local hold acts (:data:`LOCAL_HOLD_ACTS`)."""
-    every = max(1, interval // LOCAL_HOLD_ACTS)
-    acts = interval // every
-    return {"hold_every": every, "hold_acts": acts, "hold_rest": interval - acts * every}
 
 
 @dataclass(frozen=True)
@@ -470,7 +458,6 @@ def script_context(plan: Plan, dialect: str) -> dict[str, Any]:
             "interval": s.servo.gain_interval,
             "cap": s.servo.cycle_cap,
             "gain_refresh": max(1, round(GAIN_REFRESH_CYCLES / s.servo.gain_interval)),
-            **_hold_acts(s.servo.gain_interval),
             "kn_guard": kn_bw,
             "d_guard": s.packing.r_min + s.packing.r_max,
         },
