@@ -26,39 +26,13 @@ import numpy as np
 from cad2pfc.dem import ordered as O
 from cad2pfc.dem import ordered_lists as OL
 from cad2pfc.dem.kernels import I_CUR, P_SKIN
-from cad2pfc.dem.storage import empty_lists, kernel_args
+from cad2pfc.dem.storage import BALL_ARGS, empty_lists, kernel_args
 
 if TYPE_CHECKING:  # pragma: no cover
     from cad2pfc.dem.world import World
 
 #: ball arrays the kernel reads (copied into the mirror), in World storage names
-FIELDS = (
-    "density",
-    "pos",
-    "vel",
-    "spin",
-    "rot",
-    "rad",
-    "mass",
-    "inertia",
-    "gmass",
-    "kn",
-    "ks",
-    "fric",
-    "damp",
-    "fix",
-    "force",
-    "moment",
-    "cforce",
-    "cmom",
-    "appf",
-    "appm",
-    "disp",
-    "ksum",
-    "refp",
-    "refr",
-    "ccls",
-)
+FIELDS = ("density", *BALL_ARGS, "ccls")
 #: ball arrays the kernel writes (plus ``mass``/``inertia`` under density scaling)
 WRITTEN = frozenset(
     ("pos", "vel", "spin", "rot", "force", "moment", "cforce", "cmom", "disp", "ksum")
