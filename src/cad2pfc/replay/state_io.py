@@ -13,9 +13,9 @@ State format
 wall arrays of the engine, the model settings (gravity, timestep mode), time/step, and the replay's
 own bookkeeping (groups, wall facets, names) as a JSON string. The file is named after the name
 the script gave plus ``.replay.npz`` (``save grav.sav`` writes ``grav.sav.replay.npz``): it is not
-a PFC save file and must not look like one. Contact shear history and FISH variables are not
-saved (a restored model starts with fresh contacts; FISH state carries on from the running
-interpreter).
+a PFC save file and must not look like one. The engine's contact lists are stored with their
+shear histories and last forces; the global FISH state (functions and variables) travels in the
+JSON book (see :mod:`cad2pfc.replay.commands.saves` for what a save holds and its evidence).
 """
 
 from __future__ import annotations
