@@ -92,6 +92,21 @@ def cmat_props(w: World, i: np.ndarray, j: np.ndarray, is_wall: bool) -> tuple:
     return (kn, ks, _inherit(r[:, 7], r[:, 2], w.fric[i], other[2], False))
 
 
+def pair_props(w: World, i: np.ndarray, j: np.ndarray, is_wall: bool) -> tuple:
+    """(kn, ks, friction) of the contacts of balls ``i`` with balls (or wall segments) ``j``: the
+    classic law's series stiffness and smaller friction, or the contact model table's values
+    (:func:`cmat_props`) in PFC 6/7 mode."""
+    if w.contact_mode != "classic":
+        return cmat_props(w, i, j, is_wall)
+    if is_wall:
+        return (
+            _series(w.kn[i], w.wall_kn[j]),
+            _series(w.ks[i], w.wall_ks[j]),
+            np.minimum(w.fric[i], w.wall_fric[j]),
+        )
+    return _series(w.kn[i], w.kn[j]), _series(w.ks[i], w.ks[j]), np.minimum(w.fric[i], w.fric[j])
+
+
 def snapshot(w: World) -> Contacts:
     """Build the :class:`~cad2pfc.dem.world.Contacts` snapshot of the active contacts."""
     n = w.n_balls
@@ -109,12 +124,7 @@ def snapshot(w: World) -> Contacts:
     d = pos[j] - pos[i]
     dist = np.hypot(d[:, 0], d[:, 1])
     nrm = np.where(dist[:, None] > 0, d / np.where(dist > 0, dist, 1.0)[:, None], [1.0, 0.0])
-    if w.contact_mode == "classic":
-        kn = _series(w.kn[i], w.kn[j])
-        ks = _series(w.ks[i], w.ks[j])
-        mu = np.minimum(w.fric[i], w.fric[j])
-    else:
-        kn, ks, mu = cmat_props(w, i, j, False)
+    kn, ks, mu = pair_props(w, i, j, False)
 
     stw = L["bw_start"][cur, : n + 1]
     mw = int(stw[-1]) if n else 0
@@ -132,12 +142,7 @@ def snapshot(w: World) -> Contacts:
     dd = np.hypot(dq[:, 0], dq[:, 1])
     inward = np.stack([e[:, 1], -e[:, 0]], axis=1) / np.sqrt(np.where(l2 > 0, l2, 1.0))[:, None]
     nw_ = np.where(dd[:, None] > 0, dq / np.where(dd > 0, dd, 1.0)[:, None], inward)
-    if w.contact_mode == "classic":
-        knw = _series(w.kn[iw], w.wall_kn[kw])
-        ksw = _series(w.ks[iw], w.wall_ks[kw])
-        muw = np.minimum(w.fric[iw], w.wall_fric[kw])
-    else:
-        knw, ksw, muw = cmat_props(w, iw, kw, True)
+    knw, ksw, muw = pair_props(w, iw, kw, True)
 
     ii = np.concatenate([i, iw])
     nrm_all = np.concatenate([nrm, nw_]) if ii.size else np.zeros((0, 2))

@@ -190,7 +190,7 @@ class ContactIntrinsics:
         "when the conformal surfaces [the pieces' extents, widened by a tolerance] no longer
         overlap" (PFC 7.0 "35.0 - Create/delete Contacts", copy funj-student/itasca-docs-cn
         ``.../pfc_formulation/update_contacts.html``), a tolerance the replay does not model."""
-        from cad2pfc.dem.contacts import _series, cmat_props
+        from cad2pfc.dem.contacts import pair_props
         from cad2pfc.replay.touching import geometric_contacts
 
         rows = self._clists.setdefault("@inactive", {})
@@ -224,15 +224,7 @@ class ContactIntrinsics:
                 "exists (its pieces have separated; when PFC deletes such a contact is not "
                 "documented)"
             )
-        if w.contact_mode == "classic":  # series stiffness, smaller friction (dem.contacts)
-            o = (w.wall_kn, w.wall_ks, w.wall_fric) if isw else (w.kn, w.ks, w.fric)
-            kn, ks, fric = (
-                np.array([_series(w.kn[i], o[0][j])]),
-                np.array([_series(w.ks[i], o[1][j])]),
-                np.array([min(w.fric[i], o[2][j])]),
-            )
-        else:
-            kn, ks, fric = cmat_props(w, np.array([i]), np.array([j]), isw)
+        kn, ks, fric = pair_props(w, np.array([i]), np.array([j]), isw)
         bf = (0.0, 0.0)
         if bond is not None:  # the bond's force is on its ball bj; this row's end2 is j
             bf = bond[1] if bond[3] == j else (-bond[1][0], -bond[1][1])
