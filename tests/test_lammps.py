@@ -263,6 +263,50 @@ def test_lammps_one_and_two_ranks_agree(ci_runs) -> None:
     assert abs(p1 - p2) < 0.01
 
 
+def test_each_phase_takes_the_step_of_its_contacts(make_dxf) -> None:
+    """The genesis (expansion and genesis servo) runs at the step of the genesis contact rows,
+    the re-balance and release at the step of the material rows (round 6). The servo of eqs.
+    6-13 is a per-step law (eq. 13, G = alpha D / (sum kn dt): every step a wall moves alpha
+    times its overlap error; the PFC scripts divide by ``tdel`` / ``global.timestep``), so its
+    speed in model time follows the step, and PFC's automatic step follows the stiffness of the
+    contacts present (dem/kernels.py, "Critical Time Step"). The round-5 deck took one step for
+    the whole run from the stiffest rows (here clay-clay, kn + ks = 2e8, which exist only after
+    eq. 18): 1.03e-4 s against the replay's 1.53e-4 s in the genesis servo. Measured on this
+    drawing (round 6, one run each): our replay with ``set dt max 1.03e-4`` took 21,500 servo
+    cycles and 133 local holds against 5,900 and 29 at its automatic step; the deck at the
+    genesis step converged (1 rank 19,400 cycles, 2 ranks 10,500) where at 1.03e-4 it ran its
+    30,000-cycle cap on both. LAMMPS facts: ``fix move`` refuses a new step after a run
+    (lammps/lammps src/fix_move.cpp ``FixMove::reset_dt``: "Resetting timestep size is not
+    allowed with fix move"), so it is made again around ``timestep``; the step-dependent servo
+    terms use the thermo keyword ``dt`` ("equal or atom args = one formula containing numbers,
+    thermo keywords, ...", variable.html)."""
+    plan = plan_drawing(make_dxf(_draw), settings(**SMALL))
+    s = plan.settings
+    ctx = lammps_context(plan)
+    m_min = s.contact.density * np.pi * s.packing.r_min**2
+    k_gen = s.contact.kn / 2 + s.contact.ks / 2  # genesis ball-ball; ball-particle rows are softer
+    dt_g = float(lammps.SAFETY * np.sqrt(m_min / (lammps.Z_DT * k_gen)))
+    dt_m = float(lammps.SAFETY * np.sqrt(m_min / (lammps.Z_DT * 2e8)))  # clay-clay 1e8 + 1e8
+    assert np.isclose(ctx["timestep"], dt_g) and np.isclose(ctx["timestep_final"], dt_m)
+    text = render_script(plan, "lammps").text
+    lines = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
+    steps = [k for k, ln in enumerate(lines) if ln.startswith("timestep ")]
+    assert [lines[k] for k in steps] == [f"timestep {dt_g!r}", f"timestep {dt_m!r}"]
+    k = steps[1]
+    move = "fix c2p_move c2p_walls move variable NULL NULL NULL v_c2p_vx v_c2p_vy NULL"
+    assert lines[k - 1] == "unfix c2p_move" and lines[k + 1] == move
+    # after the materials (eq. 18), before the re-balance servo
+    assert lines.index("set group c2p_balls type 3") < k < lines.index("label c2p_servo_rebalance")
+    # no step baked into the servo: gain, outward cap, the global and local holds read dt
+    assert "/dt" in next(ln for ln in lines if ln.startswith("variable c2p_gn atom"))
+    assert next(ln for ln in lines if ln.startswith("variable c2p_wl atom")).endswith(")/dt")
+    assert "*dt*" in next(ln for ln in lines if ln.startswith("variable c2p_bk atom"))
+    wbk = [ln for ln in lines if ln.startswith("variable c2p_wbk1 equal $(")]
+    assert wbk and all(ln.endswith("*100*dt)") for ln in wbk)
+    for dt in (dt_g, dt_m):
+        assert repr(dt) not in "\n".join(ln for ln in lines if not ln.startswith("timestep"))
+
+
 def test_local_hold_geometry_matches_the_wall_particles(make_dxf) -> None:
     """The local hold measures each ball's overlap with the nearest particle of a wall from the
     wall's crest line (start, tangent, particle pitch, extent) in the deck; those must be the

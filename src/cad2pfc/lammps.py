@@ -51,7 +51,8 @@ WALL_SPACING_FACTOR = 0.5
 #: ball-particle contact gets 1/WALL_CONTACTS of the ball-wall series stiffness, so the wall's
 #: stiffness per ball, its servo gain (eq. 13) and the hold match the PFC segment wall
 WALL_CONTACTS = 2.0
-#: the fixed LAMMPS time step: SAFETY sqrt(m(R_min) / (Z_DT (kn + ks)_max)) (docs/lammps.md)
+#: the LAMMPS time step of a phase: SAFETY sqrt(m(R_min) / (Z_DT (kn + ks)_max)) over the
+#: contact rows of that phase (phase_timesteps; docs/lammps.md)
 SAFETY = 0.8
 Z_DT = 4.0
 #: neighbour skin, x mean final radius (the benchmark deck's rule)
@@ -149,17 +150,30 @@ def _crossing_terms(points: list[tuple[float, float]]) -> list[tuple[float, floa
     return out
 
 
-def _timestep(plan: Plan, pairs: list[dict[str, Any]]) -> float:
-    s = plan.settings
-    dens = [s.contact.density] + [
-        s.material(m).density
-        for m in material_names([z.material for z in plan.geometry.zones], s.zones.default_material)
-    ]
-    # the smallest ball at its final radius R_min: at genesis (radius R_min / m) it has 1/m^2
-    # of that mass but few contacts, so the step stays stable (docs/lammps.md)
-    m_min = min(dens) * math.pi * s.packing.r_min**2
-    k_max = max(p["kn"] + p["ks"] for p in pairs if p["kind"] != "wall-wall")
+def _timestep(plan: Plan, pairs: list[dict[str, Any]], densities: list[float]) -> float:
+    """SAFETY sqrt(m(R_min) / (Z_DT (kn + ks)_max)) over the given contact rows and densities:
+    the smallest ball at its final radius R_min (at genesis it has 1/m^2 of that mass but few
+    contacts, so the step stays stable; docs/lammps.md)."""
+    m_min = min(densities) * math.pi * plan.settings.packing.r_min**2
+    k_max = max(p["kn"] + p["ks"] for p in pairs)
     return SAFETY * math.sqrt(m_min / (Z_DT * k_max))
+
+
+def phase_timesteps(plan: Plan, pairs: list[dict[str, Any]]) -> tuple[float, float]:
+    """(genesis step, materials step). PFC's automatic step follows the stiffness of the
+    contacts present ("Critical Time Step"; the replay's auto step, dem/kernels.py), and the
+    servo of eqs. 6-13 is a per-step law (eq. 13: G = alpha D / (N_c kn dt), each step moves a
+    wall by alpha times its overlap error), so a step the contacts do not need slows the servo
+    and the holds in model time. Until the materials are assigned (eq. 18) every ball is type 1,
+    so the expansion and the genesis servo take the step of the genesis rows (type 1 with type 1
+    and with the walls); the re-balance and the release take the step of the material rows."""
+    s = plan.settings
+    genesis = [p for p in pairs if p["i"] == "1" and (p["j"] == "1" or p["kind"] == "ball-wall")]
+    names = material_names([z.material for z in plan.geometry.zones], s.zones.default_material)
+    later = [p for p in pairs if p["i"] != "1"]
+    dt_g = _timestep(plan, genesis, [s.contact.density])
+    dt_m = _timestep(plan, later, [s.material(m).density for m in names])
+    return dt_g, dt_m
 
 
 def lammps_context(plan: Plan) -> dict[str, Any]:
@@ -241,7 +255,7 @@ def lammps_context(plan: Plan) -> dict[str, Any]:
                 "mu": min(a["friction"], c.wall_friction),
             }
         )
-    dt = _timestep(plan, pairs)
+    dt, dt_final = phase_timesteps(plan, pairs)
     kn_bw = _series(c.kn, c.wall_kn)
     alpha = s.servo.alpha
     slack = float(s.report.max_overlap * s.packing.r_min)
@@ -267,13 +281,14 @@ def lammps_context(plan: Plan) -> dict[str, Any]:
                 "extent": extent,
                 "pitch": extent / max(1, len(w.points) - 1),  # particle spacing along the wall
                 "outer": int(gw.ring) == 0,
-                # eq. 13: G = alpha D / (N_c kn dt); the deck divides gain_c by N_c kn
-                "gain_c": alpha * w.length / dt,
-                "gain_guard": alpha * min(w.length, dguard) / (kn_bw * dt),
+                # eq. 13: G = alpha D / (N_c kn dt); the deck divides gain_c by N_c kn dt
+                # (dt the current step, the thermo keyword: the step changes between phases)
+                "gain_c": alpha * w.length,
+                "gain_guard": alpha * min(w.length, dguard) / kn_bw,
             }
         )
     # per-wall constants every wall particle carries (fix store/state c2p_cst, columns in this
-    # order: D, nx, ny, alpha D / dt, guard gain, particles of its wall, outer ring); balls
+    # order: D, nx, ny, alpha D, guard gain x dt, particles of its wall, outer ring); balls
     # get the second value (no wall: D = 1 and one particle keep the formulas finite)
     constant_keys = [
         ("len", "length", 1.0),
@@ -377,7 +392,7 @@ def lammps_context(plan: Plan) -> dict[str, Any]:
         "density": c.density,
         "damping": c.damping,
         "timestep": dt,
-        "inv_dt": 1.0 / dt,
+        "timestep_final": dt_final,
         "wall_constants": wall_constants,
         "ball_constants": ball_constants,
         "wall_id_chunks": wall_id_chunks,
@@ -404,7 +419,6 @@ def lammps_context(plan: Plan) -> dict[str, Any]:
             "tol_abs": s.servo.tolerance * s.servo.stress,
             "max_speed": s.servo.max_speed,
             "interval": s.servo.gain_interval,
-            "interval_dt": s.servo.gain_interval * dt,
             "cap": s.servo.cycle_cap,
             "kn_guard": kn_bw,
             "d_guard": dguard,
