@@ -248,16 +248,13 @@ def test_lammps_run_one_and_two_ranks(ci_runs) -> None:
 
 @needs_lmp
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="LAMMPS's genesis servo does not converge on this drawing (ratio above "
-    "equilibrium.ratio at its 30,000-cycle cap, docs/lammps.md), so the holds act at every "
-    "check and the final porosity follows the path: 1 rank 0.2393, 2 ranks 0.2262 (round 5)",
-)
 def test_lammps_one_and_two_ranks_agree(ci_runs) -> None:
     """1 and 2 ranks: the same model (MPI changes the summation order only), porosity within
-    0.01 of each other."""
+    0.01 of each other. A strict xfail in round 5 (1 rank 0.2393, 2 ranks 0.2262: the genesis
+    servo ran its 30,000-cycle cap on both at a step the genesis contacts did not need, so the
+    holds acted at most checks and the porosity followed each path); with each phase at the
+    step of its contacts (test_each_phase_takes_the_step_of_its_contacts) both servo phases
+    converge on both rank counts: 0.2319 and 0.2270 (round 6, one run each)."""
     _, runs = ci_runs
     p1, p2 = (runs[k][1].report.data["porosity"]["achieved"] for k in (1, 2))
     assert abs(p1 - p2) < 0.01
