@@ -11,6 +11,7 @@ stress) of each, the coordination of each, and the issue's three agreement crite
 within 0.005, every wall within 5 % of the required stress in both, coordination within 5 %.
 
     python bench/lammps_family.py --seed 16 --count 6 --n-range 200 2000 --ranks 1 2 --json f.json
+    python bench/lammps_family.py --collect FOLDER --ranks 1 2   # the table from reports on disk
 """
 
 from __future__ import annotations
@@ -40,6 +41,50 @@ def _measures(v) -> dict:
         "delta": crit["delta"].value,
         "failed": [k for k, c in crit.items() if c.passed is not True],
     }
+
+
+def _from_report(path: Path) -> dict:
+    """The measures of _measures from a report.json already written (--collect)."""
+    d = json.loads(path.read_text())
+    crit = {c["key"]: c for c in d["criteria"]}
+    return {
+        "porosity": d["porosity"]["achieved"],
+        "wall_stress_error": crit["wall_stress_error"]["value"],
+        "coordination": crit["coordination"]["value"],
+        "delta": crit["delta"]["value"],
+        "failed": [k for k, c in crit.items() if c["passed"] is not True],
+        "stop": d["run"]["stop_reason"],
+        "n": d["run"]["balls"],
+    }
+
+
+def _agree(o: dict, m: dict) -> dict:
+    """The issue's three agreement criteria between our replay (o) and LAMMPS (m)."""
+    return {
+        "porosity": abs(o["porosity"] - m["porosity"]) <= POROSITY_AGREE,
+        "walls": o["wall_stress_error"] <= WALL_AGREE and m["wall_stress_error"] <= WALL_AGREE,
+        "coordination": abs(m["coordination"] - o["coordination"]) / o["coordination"]
+        <= COORD_AGREE,
+    }
+
+
+def collect(folder: Path, ranks: tuple[int, ...]) -> list[dict]:
+    """Rows from the reports a run left in ``folder`` (``<member>/pfc4/report.json`` and
+    ``<member>/lammps-npK*/validate/report.json``, e.g. a K-rank run made apart with
+    ``cad2pfc validate in.<stem> --ranks K -o <member>/lammps-npK.../validate``; the newest
+    report of K ranks counts)."""
+    rows = []
+    for member in sorted(p for p in folder.rglob("pfc4") if (p / "report.json").is_file()):
+        o = _from_report(member / "report.json")
+        row: dict = {"name": member.parent.name, "n": o["n"], "ours": o}
+        for k in ranks:
+            found = list(member.parent.glob(f"lammps-np{k}*/validate/report.json"))
+            if found:  # the newest run of K ranks
+                m = _from_report(max(found, key=lambda f: f.stat().st_mtime))
+                m["agree"] = _agree(o, m)
+                row[f"lammps_np{k}"] = m
+        rows.append(row)
+    return rows
 
 
 def run_member(member, folder: Path, ranks: tuple[int, ...]) -> dict:
@@ -73,13 +118,7 @@ def run_member(member, folder: Path, ranks: tuple[int, ...]) -> dict:
         run = read_lammps_deck(lres.script, model, ranks=k)
         lv = validate_result(run, model, out / "validate", pictures=False)
         m = {**_measures(lv), "seconds": time.perf_counter() - t0, "stop": run.stop_reason}
-        o = row["ours"]
-        m["agree"] = {
-            "porosity": abs(o["porosity"] - m["porosity"]) <= POROSITY_AGREE,
-            "walls": o["wall_stress_error"] <= WALL_AGREE and m["wall_stress_error"] <= WALL_AGREE,
-            "coordination": abs(m["coordination"] - o["coordination"]) / o["coordination"]
-            <= COORD_AGREE,
-        }
+        m["agree"] = _agree(row["ours"], m)
         row[f"lammps_np{k}"] = m
     return row
 
@@ -121,7 +160,13 @@ def main() -> None:
     ap.add_argument("--ranks", type=int, nargs="+", default=[1], help="LAMMPS rank counts")
     ap.add_argument("--folder", type=Path)
     ap.add_argument("--json", type=Path)
+    ap.add_argument(
+        "--collect", type=Path, help="only print the table from the reports under this folder"
+    )
     a = ap.parse_args()
+    if a.collect:
+        print(table(collect(a.collect, tuple(a.ranks)), tuple(a.ranks)))
+        return
     from family import generated
 
     members = generated(a.seed, a.count, tuple(a.n_range))

@@ -304,6 +304,32 @@ def test_each_phase_takes_the_step_of_its_contacts(make_dxf) -> None:
         assert repr(dt) not in "\n".join(ln for ln in lines if not ln.startswith("timestep"))
 
 
+def test_a_converged_check_ends_without_its_holds(make_dxf) -> None:
+    """A servo check that converges (every wall within the tolerance, ratio at most
+    ``equilibrium.ratio``) ends the phase on the state it measured; the holds of that check are
+    not applied. The PFC scripts apply them and stop, but there a radius change reaches the
+    contact forces only in a later cycle (our replay's report reads the forces as the last step
+    left them: report/model_info.py ``snapshot``, "contacts as left by its last step"), where
+    the deck's next run recomputes them at once: family member g02-wedge15-3v (round 6, 1 rank)
+    converged its re-balance and then, after that check's hold, read ratio 0.094 and a wall
+    16.5 % off in the report."""
+    plan = plan_drawing(make_dxf(_draw), settings(**SMALL))
+    lines = [ln for ln in render_script(plan, "lammps").text.splitlines() if ln and ln[0] != "#"]
+    for tag in ("genesis", "rebalance"):
+        start = lines.index(f"label c2p_servo_{tag}")
+        end = lines.index(f"label c2p_servo_{tag}_done")
+        loop = lines[start:end]
+        ok = next(k for k, ln in enumerate(loop) if ln.startswith("variable c2p_ok equal"))
+        jump = (
+            f'if "${{c2p_ok}} == 1" then "variable c2p_state string converged" '
+            f'"jump SELF c2p_servo_{tag}_done"'
+        )
+        assert loop[ok + 1] == jump
+        holds = [k for k, ln in enumerate(loop) if "set group c2p_balls diameter" in ln]
+        assert len(holds) == 2 and min(holds) > ok + 1
+        assert loop.count(jump) == 1
+
+
 def test_local_hold_geometry_matches_the_wall_particles(make_dxf) -> None:
     """The local hold measures each ball's overlap with the nearest particle of a wall from the
     wall's crest line (start, tangent, particle pitch, extent) in the deck; those must be the
