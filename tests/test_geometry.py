@@ -14,7 +14,7 @@ from hypothesis import settings as hsettings
 from hypothesis import strategies as st
 
 from cad2pfc.config import Settings
-from cad2pfc.dxf_reader import Drawing, Outline
+from cad2pfc.drawing import Drawing, Outline
 from cad2pfc.errors import GeometryError
 from cad2pfc.geometry import build_geometry, point_in_polygon
 from cad2pfc.rings import clean_ring, interior_angles, signed_area

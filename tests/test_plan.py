@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from cad2pfc.config import Settings
-from cad2pfc.dxf_reader import Drawing, Outline
+from cad2pfc.drawing import Drawing, Outline
 from cad2pfc.errors import PlanError
 from cad2pfc.geometry import build_geometry
 from cad2pfc.plan import (

@@ -41,7 +41,6 @@ import logging
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +49,7 @@ import ezdxf.recover
 import numpy as np
 
 from cad2pfc.config import UNIT_SCALE, Settings
+from cad2pfc.drawing import INSUNITS, Drawing, Outline
 from cad2pfc.dxf_curves import (
     Piece,
     arc_points,
@@ -57,71 +57,8 @@ from cad2pfc.dxf_curves import (
     chain_pieces,
     ring_area,
 )
-from cad2pfc.errors import Cad2PfcError, DrawingError
+from cad2pfc.errors import Cad2PfcError, DrawingError, printable
 from cad2pfc.outputs import read_regular
-
-
-@dataclass(frozen=True)
-class Outline:
-    """A closed outline: (n, 2) float64 metres, drawing coordinates, open ring."""
-
-    points: np.ndarray
-    layer: str
-    handle: str
-    kind: str
-
-    def describe(self) -> str:
-        """``KIND #handle on layer LAYER`` for messages."""
-        return f"{self.kind} #{self.handle} on layer {self.layer}"
-
-    def __repr__(self) -> str:
-        return f"<Outline {self.describe()}, {len(self.points)} points>"
-
-
-@dataclass(frozen=True)
-class Drawing:
-    """Everything the drawing says, in metres (drawing frame)."""
-
-    path: Path
-    sha256: str
-    units: str
-    scale: float
-    boundaries: tuple[Outline, ...]
-    deliveries: tuple[Outline, ...]
-    zones: tuple[tuple[str, Outline], ...]
-    ignored_layers: tuple[str, ...]
-    warnings: tuple[str, ...]
-
-    def __repr__(self) -> str:
-        return (
-            f"<Drawing {self.path.name}: {len(self.boundaries)} boundary, "
-            f"{len(self.deliveries)} delivery, {len(self.zones)} zone outlines, {self.units}>"
-        )
-
-
-# $INSUNITS code -> (name, metres per unit). 0 = unitless.
-INSUNITS: dict[int, tuple[str, float]] = {
-    1: ("in", 0.0254),
-    2: ("ft", 0.3048),
-    3: ("mi", 1609.344),
-    4: ("mm", 0.001),
-    5: ("cm", 0.01),
-    6: ("m", 1.0),
-    7: ("km", 1000.0),
-    8: ("uin", 2.54e-8),
-    9: ("mil", 2.54e-5),
-    10: ("yd", 0.9144),
-    11: ("angstrom", 1e-10),
-    12: ("nm", 1e-9),
-    13: ("um", 1e-6),
-    14: ("dm", 0.1),
-    15: ("dam", 10.0),
-    16: ("hm", 100.0),
-    17: ("Gm", 1e9),
-    18: ("au", 1.495978707e11),
-    19: ("ly", 9.46073047258e15),
-    20: ("pc", 3.08567758149e16),
-}
 
 
 class _Ctx:
@@ -213,15 +150,9 @@ def _load(path: Path) -> tuple[Any, bytes]:
         text = str(exc).strip()
         if isinstance(exc, OSError) and "not a DXF" in text:
             raise DrawingError(f"{path}: not a DXF file") from None
-        detail = _clean(text.splitlines()[0]) if text else type(exc).__name__
+        detail = printable(text.splitlines()[0]) if text else type(exc).__name__
         raise DrawingError(f"{path}: not a valid DXF file ({detail})") from None
     return doc, data
-
-
-def _clean(text: object, limit: int = 200) -> str:
-    """Control characters escaped, length capped: text from the file is safe to print."""
-    out = "".join(ch if ch.isprintable() else ascii(ch)[1:-1] for ch in str(text))
-    return out if len(out) <= limit else out[:limit] + "..."
 
 
 def _units(
@@ -269,7 +200,7 @@ def _expand(
         if handle is None:  # virtual entity from a block: name its source
             src = getattr(e, "source_of_copy", None)
             handle = src.dxf.handle if src is not None and src.dxf.handle else "?"
-        label = f"{prefix}{_clean(handle, 40)}"
+        label = f"{prefix}{printable(handle, 40)}"
         if count[0] > MAX_ENTITIES:
             raise DrawingError(
                 f"{e.dxftype()} #{label}: more than {MAX_ENTITIES:,} entities "
@@ -319,10 +250,10 @@ def _explode(e: Any, label: str, layer: str | None, count: list[int]) -> Iterato
         mcount = int(e.mcount)
         size = _block_total(e.block(), {}, 0)
     except Exception as exc:  # noqa: BLE001 - ezdxf raises assorted errors on bad blocks
-        raise DrawingError(f"{where}: cannot explode block ({_clean(exc)})") from None
+        raise DrawingError(f"{where}: cannot explode block ({printable(exc)})") from None
     if mcount * max(size, 1) + count[0] > MAX_ENTITIES:
         raise DrawingError(
-            f"{where}: block '{_clean(e.dxf.get('name', '?'), 60)}' "
+            f"{where}: block '{printable(e.dxf.get('name', '?'), 60)}' "
             f"x {mcount:,} copies (MINSERT rows x columns) makes more than "
             f"{MAX_ENTITIES:,} entities"
         )
@@ -334,7 +265,8 @@ def _explode(e: Any, label: str, layer: str | None, count: list[int]) -> Iterato
         raise
     except Exception as exc:  # noqa: BLE001 - ezdxf raises assorted errors on bad blocks
         raise DrawingError(
-            f"{where}: cannot explode block '{_clean(e.dxf.get('name', '?'), 60)}' ({_clean(exc)})"
+            f"{where}: cannot explode block "
+            f"'{printable(e.dxf.get('name', '?'), 60)}' ({printable(exc)})"
         ) from None
 
 
@@ -358,7 +290,7 @@ def read_drawing(path: Path, settings: Settings, units: str | None = None) -> Dr
             IndexError,
         ) as exc:  # ezdxf on a damaged entity; never a traceback
             raise DrawingError(
-                f"{path}: damaged drawing ({type(exc).__name__}: {_clean(exc)})"
+                f"{path}: damaged drawing ({type(exc).__name__}: {printable(exc)})"
             ) from None
 
 
@@ -387,7 +319,7 @@ def _read(path: Path, settings: Settings, units: str | None, sink: _LogSink) -> 
     for e, label, maybe_layer in entities:
         if maybe_layer is None:
             warnings.append(
-                f"{path}: {_clean(e.dxftype(), 40)} #{label}: entity type not known "
+                f"{path}: {printable(e.dxftype(), 40)} #{label}: entity type not known "
                 "to ezdxf (no layer), ignored"
             )
             continue
@@ -426,7 +358,7 @@ def _read(path: Path, settings: Settings, units: str | None, sink: _LogSink) -> 
             )
 
     boundaries = tuple(closed.get(b_layer, []))
-    warnings += [f"{path}: ezdxf: {_clean(m)}" for m in sink.messages[:5]]
+    warnings += [f"{path}: ezdxf: {printable(m)}" for m in sink.messages[:5]]
     if len(sink.messages) > 5:
         warnings.append(f"{path}: ezdxf: {len(sink.messages) - 5} more messages")
     if not boundaries:

@@ -53,6 +53,16 @@ class Where:
         return replace(self, exact=True)
 
 
+def printable(text: object, limit: int | None = 200) -> str:
+    """``text`` with control characters escaped (``\\n``, ``\\x1b`` ...) and, unless ``limit`` is
+    None, cut to ``limit`` characters: text from a drawing, script or file name is safe to print
+    as one line that cannot drive the terminal."""
+    out = str(text)
+    if not out.isprintable():
+        out = "".join(ch if ch.isprintable() else ascii(ch)[1:-1] for ch in out)
+    return out if limit is None or len(out) <= limit else out[:limit] + "..."
+
+
 def format_error(message: str, where: Where | None) -> str:
     """THE ``FILE:LINE[:COL][: in FISH ...]: message`` line (only the message without a place)."""
     return message if where is None else f"{where}: {message}"

@@ -36,7 +36,7 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
 
 from cad2pfc.config import Settings
-from cad2pfc.dxf_reader import Drawing, Outline
+from cad2pfc.drawing import Drawing, Outline
 from cad2pfc.errors import GeometryError
 from cad2pfc.rings import (
     clean_ring,

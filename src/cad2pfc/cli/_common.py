@@ -23,7 +23,7 @@ except KeyboardInterrupt:  # pragma: no cover - timing dependent
     sys.exit(130)
 
 from cad2pfc import __version__
-from cad2pfc.errors import Cad2PfcError
+from cad2pfc.errors import Cad2PfcError, printable
 
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException
@@ -91,10 +91,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 def safe(text: str) -> str:
     """``text`` with control characters (from scripts, drawings, file names) escaped, so a
     message is one line and cannot drive the terminal."""
-    text = str(text)
-    if text.isprintable():
-        return text
-    return "".join(ch if ch.isprintable() else ascii(ch)[1:-1] for ch in text)
+    return printable(text, limit=None)
 
 
 _INTERRUPT_SHOWN = False
