@@ -16,19 +16,8 @@ from typer.testing import CliRunner
 from cad2pfc.cli import app
 from cad2pfc.config import Settings, load_settings, settings_from_dict, with_overrides
 from cad2pfc.errors import ConfigError
-from cad2pfc.tune import (
-    DEFAULT_KNOBS,
-    LAMBDA,
-    Attempt,
-    Budget,
-    Knob,
-    apply,
-    check_knobs,
-    score,
-    secant_lambda,
-    settings_toml,
-    tune,
-)
+from cad2pfc.tune import Attempt, Budget, secant_lambda, settings_toml, tune
+from cad2pfc.tune_knobs import DEFAULT_KNOBS, LAMBDA, Knob, apply, check_knobs, score
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
