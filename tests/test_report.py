@@ -14,7 +14,8 @@ from scipy.spatial import cKDTree
 
 from cad2pfc.config import Settings, settings_from_dict
 from cad2pfc.report import vtk_out
-from cad2pfc.report.assess import CRITERIA, make_report
+from cad2pfc.report.assess import make_report
+from cad2pfc.report.criteria import CRITERIA
 from cad2pfc.report.metrics import inward_normals
 from cad2pfc.report.model_info import ModelInfo, Snapshot, ball_materials
 from cad2pfc.report.write import write_report

@@ -12,9 +12,9 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "CRITERIA": "cad2pfc.report.assess",
+    "CRITERIA": "cad2pfc.report.criteria",
     "Criterion": "cad2pfc.report.assess",
-    "MetricDoc": "cad2pfc.report.assess",
+    "MetricDoc": "cad2pfc.report.criteria",
     "Report": "cad2pfc.report.assess",
     "make_report": "cad2pfc.report.assess",
     "measured_delta": "cad2pfc.report.assess",

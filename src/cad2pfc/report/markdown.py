@@ -9,7 +9,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from cad2pfc.report.assess import CRITERIA, Report
+from cad2pfc.report.assess import Report
+from cad2pfc.report.criteria import CRITERIA
 
 
 def _f(v: Any, digits: int = 4) -> str:
