@@ -133,15 +133,35 @@ def test_wall_generate_circle_facets_shorter_than_resolution_times_radius(tmp_pa
     assert res.wall_facets[1] and len(res.wall_facets[1]) == 63  # one wall
 
 
-def test_plain_wall_delete_by_position_means_facets_and_is_refused(tmp_path: Path) -> None:
+def test_plain_wall_delete_by_position_deletes_the_facets_whose_centroid_is_in_range(
+    tmp_path: Path,
+) -> None:
     """018-circle.p2dat:19 ``wall delete range x 0 @xx y 0 3.0``: "If neither the walls nor
-    facets keywords are given, then facets are deleted" (PFC 7 wall delete); facets picked by
-    position are not simulated, so the line is refused instead of deleting whole walls."""
-    text = HEAD + "wall generate box -1 1\nwall delete range x 0 2 y 0 3.0\n"
-    with pytest.raises(Exception, match=r"s\.p2dat:4: wall delete facets picked by position"):
-        run(tmp_path, text)
+    facets keywords are given, then facets are deleted" (PFC 7 wall delete, MCP text); "Delete
+    facets. Walls with no facets are deleted" (DOC7 ``cmd_wall_delete.html``); a range element
+    without ``extent`` holds an object when "only its centroid position lies in the range element"
+    (DOC7 ``doc/common/module/doc/manual/range_manual/range_commands/rangephrasereference.html``,
+    ``extent``). The circle keeps its other facets, as one wall."""
+    circle = HEAD + (
+        "wall generate id 1 circle position 0.0 0.0 radius 3.0 resolution 0.1\n"
+        "[xx = 3.0 * math.cos(30*math.degrad)]\n"
+    )
+    before = run(tmp_path, circle).world
+    mid = 0.5 * (before.wall_p1[: before.n_walls] + before.wall_p2[: before.n_walls])
+    inside = (mid[:, 0] >= 0) & (mid[:, 0] <= 3 * np.cos(np.radians(30)))
+    inside &= (mid[:, 1] >= 0) & (mid[:, 1] <= 3.0)
+    assert 5 < inside.sum() < 63
+    res = run(tmp_path, circle + "wall delete range x 0 @xx y 0 3.0\n")
+    w = res.world
+    assert w.n_walls == 63 - inside.sum()
+    left = 0.5 * (w.wall_p1[: w.n_walls] + w.wall_p2[: w.n_walls])
+    kept = {tuple(np.round(p, 9)) for p in left}
+    assert kept == {tuple(np.round(p, 9)) for p in mid[~inside]}
+    assert list(res.wall_facets) == [1] and len(res.wall_facets[1]) == w.n_walls
+    box = run(tmp_path, HEAD + "wall generate box -1 1\nwall delete range x 0 2 y 0 3.0\n")
+    assert box.world.n_walls == 2 and sorted(box.wall_facets) == [1, 4]  # right, top gone
     w = run(tmp_path, HEAD + "wall generate box -1 1\nwall delete walls range x 0.5 2\n").world
-    assert w.n_walls == 3  # 'walls' keeps deleting whole walls (the right side, centre x = 1)
+    assert w.n_walls == 3  # 'walls' deletes whole walls by their position (the right side)
 
 
 def test_a_functions_local_is_seen_by_at_in_its_command_block(tmp_path: Path) -> None:

@@ -174,7 +174,10 @@ def test_echo_line_prints_its_values(tmp_path: Path) -> None:
 
 def test_wall_delete_facets_and_by_wall_or_facet(tmp_path: Path) -> None:
     """JN6 ``017-box.p2dat:12-18``: ``wall delete facets range id 1``, ``wall delete range id 2
-    by facet``, ``wall delete walls range id 3``; a facet range by position is refused."""
+    by facet``, ``wall delete walls range id 3``; JN6 ``014-example-2.p2dat:43`` ``wall delete
+    facets range y -10 -3`` (its comment: judged by the facet centroid) deletes the facets whose
+    centroid is in the range, and "Walls with no facets are deleted" (DOC7
+    ``cmd_wall_delete.html``)."""
     head = "new\ndomain extent -10 10\nwall generate id 1 box -5.0 5.0\n"
     text = head + (
         "wall delete facets range id 1\nwall delete range id 2 by facet\n"
@@ -182,7 +185,12 @@ def test_wall_delete_facets_and_by_wall_or_facet(tmp_path: Path) -> None:
     )
     res = _run(tmp_path, text, "w.p2dat")
     assert sorted(set(res.world.wall_id.tolist())) != [] and res.world.n_walls == 1
-    p = tmp_path / "wy.p2dat"
-    p.write_text(head + "wall delete facets range y -10 -3\n")
-    with pytest.raises(Cad2PfcError, match=r"wy\.p2dat:4: .*position"):
-        replay_script(p, ReplayOptions())
+    res = _run(tmp_path, head + "wall delete facets range y -10 -3\n", "wy.p2dat")
+    assert sorted(res.wall_facets) == [2, 3, 4]  # the bottom wall (centroid y = -5) is gone
+    one = "new\ndomain extent -10 10\nwall generate id 1 box -5.0 5.0 one-wall\n"
+    res = _run(tmp_path, one + "wall delete facets range y -10 -3\n", "wo.p2dat")
+    assert list(res.wall_facets) == [1] and len(res.wall_facets[1]) == 3
+    mid_y = 0.5 * (res.world.wall_p1[:3, 1] + res.world.wall_p2[:3, 1])
+    assert sorted(mid_y.tolist()) == [0.0, 0.0, 5.0]  # the bottom facet (centroid y -5) went
+    res = _run(tmp_path, one + "wall delete facets\n", "wa.p2dat")
+    assert res.world.n_walls == 0 and not res.wall_facets

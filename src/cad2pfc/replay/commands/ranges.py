@@ -30,6 +30,7 @@ Positions are ball centres in script coordinates (metres).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -201,37 +202,71 @@ def ball_mask(rng: Range, rp: Replayer) -> np.ndarray:
 
 
 def wall_mask(rng: Range, rp: Replayer) -> np.ndarray:
-    """Boolean mask over PFC walls in ``rp.wall_order`` (not facets)."""
-    ids = rp.wall_order
+    """Boolean mask over PFC walls in ``rp.wall_order`` (not facets); a position element tests the
+    wall's position (the mean of its facets' end points)."""
+    ids = list(rp.wall_order)
+    return _piece_mask(rng, rp, ids, lambda: [rp.wall_position(i) for i in ids])
+
+
+def facet_mask(rng: Range, rp: Replayer) -> tuple[list[int], np.ndarray]:
+    """(facet ids, mask) over every facet of every wall: ``id``, ``name``, ``group`` test the
+    facet's wall, a position element tests the facet's centroid (its midpoint in 2D). Itasca range
+    phrase, ``extent`` modifier (PFC 7.0 manual, copy funj-student/itasca-docs-cn@13a9280
+    ``doc/common/module/doc/manual/range_manual/range_commands/rangephrasereference.html``): without
+    ``extent`` "an object is in the range if only its centroid position lies in the range element"
+    (translated from the copy's "若未指定，则只需形心位置位于范围元素内即认为该对象在范围内")."""
+    rows = rp.wall_rows()
+    owners: list[int] = []
+    fids: list[int] = []
+    pts: list[np.ndarray] = []
+    w = rp.world
+    for wid in rp.wall_order:
+        for f, r in zip(rp.wall_facets[wid], rows.get(wid, []), strict=False):
+            owners.append(wid)
+            fids.append(f)
+            pts.append(0.5 * (w.wall_p1[r] + w.wall_p2[r]))
+    return fids, _piece_mask(rng, rp, owners, lambda: pts)
+
+
+def _piece_mask(
+    rng: Range, rp: Replayer, owners: list[int], points: Callable[[], list[np.ndarray]]
+) -> np.ndarray:
+    """Mask over wall pieces (walls or facets) whose wall ids are ``owners``; ``points()`` gives
+    the position each position element tests."""
+    n = len(owners)
     if rng.empty:
-        return np.ones(len(ids), dtype=bool)
+        return np.ones(n, dtype=bool)
+    at: np.ndarray | None = None
+
+    def where() -> np.ndarray:
+        nonlocal at
+        if at is None:
+            at = np.array(points(), dtype=float).reshape(n, 2)
+        return at
+
     masks = []
     for el in rng.elements:
         if el.kind == "id":
-            m = np.array([el.values[0] <= i <= el.values[1] for i in ids], dtype=bool)
+            m = np.array([el.values[0] <= i <= el.values[1] for i in owners], dtype=bool)
         elif el.kind == "name":
-            m = np.array([rp.wall_names.get(i, "") == el.values[0] for i in ids], dtype=bool)
+            m = np.array([rp.wall_names.get(i, "") == el.values[0] for i in owners], dtype=bool)
         elif el.kind == "group":
-            m = np.array([rp.wall_groups.get(i, "") == el.values[0] for i in ids], dtype=bool)
+            m = np.array([rp.wall_groups.get(i, "") == el.values[0] for i in owners], dtype=bool)
         elif el.kind in ("x", "y"):
-            k = 0 if el.kind == "x" else 1
-            m = np.array(
-                [el.values[0] <= rp.wall_position(i)[k] <= el.values[1] for i in ids], dtype=bool
-            )
+            c = where()[:, 0 if el.kind == "x" else 1]
+            m = (el.values[0] <= c) & (c <= el.values[1])
         elif el.kind == "circle":
             cx, cy, r1, r2 = el.values
-            m = np.array(
-                [r1 <= float(np.hypot(*(rp.wall_position(i) - (cx, cy)))) <= r2 for i in ids],
-                dtype=bool,
-            )
+            d = np.hypot(where()[:, 0] - cx, where()[:, 1] - cy)
+            m = (r1 <= d) & (d <= r2)
         elif el.kind == "polygon":
             raise ReplayError(
                 "range polygon selects balls only here, not walls", where=rp.where.at()
             )
         elif el.kind == "nrange":
-            m = wall_mask(named(rp, el.values[0]), rp)
+            m = _piece_mask(named(rp, el.values[0]), rp, owners, points)
         else:
-            m = np.ones(len(ids), dtype=bool)
+            m = np.ones(n, dtype=bool)
         masks.append(~m if el.negate else m)
     return _combine(masks, rng.union)
 

@@ -14,15 +14,25 @@ PFC starts is not documented; another start only turns the polygon by less than 
 The circle is one wall of n two-sided facets, as PFC's walls are two-sided by default.
 ``point`` and ``plane`` stay refused: the segment direction of a 2D point wall and the sense of
 a 2D plane's dip are not in the text.
+
+Facets: ``wall delete facets`` (and plain ``wall delete``) "Delete facets. Walls with no facets
+are deleted" (PFC 7.0 manual ``cmd_wall_delete.html`` in the copy above: "删除面片。没有面片的墙将被
+删除。"); which facets a range holds is :func:`cad2pfc.replay.commands.ranges.facet_mask`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from cad2pfc.replay.commands.actions import Step
 from cad2pfc.replay.commands.args import Args, spellings, unsupported
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cad2pfc.replay.run import Replayer
 
 _NO_SURFACE = {"kn": float("nan"), "ks": float("nan"), "fric": float("nan")}
 SHAPES = ("box", "circle")
@@ -92,3 +102,21 @@ def wall_generate(a: Args, box: Callable[[Args], Step], need_domain: Callable[..
             rp.wall_groups[new] = group.lower()
 
     return generate
+
+
+def delete_facets(rp: Replayer, fids: list[int]) -> None:
+    """Delete the facets ``fids`` (script facet ids) from the engine and from their walls; a wall
+    left without facets is deleted (module docstring)."""
+    fidx = rp.facet_index()
+    rows = sorted(fidx[f] for f in fids if f in fidx)
+    if rows:
+        rp.world.delete_walls(np.array(rows, dtype=np.int64))
+    gone = set(fids)
+    for wid in list(rp.wall_order):
+        left = [f for f in rp.wall_facets[wid] if f not in gone]
+        if left:
+            rp.wall_facets[wid] = left
+        else:
+            rp.wall_facets.pop(wid)
+            rp.wall_order.remove(wid)
+    rp.changed()

@@ -12,10 +12,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cad2pfc.replay.commands import shared as C
+from cad2pfc.replay.commands import walls
 from cad2pfc.replay.commands.actions import Step
 from cad2pfc.replay.commands.args import Args, spellings, unsupported
 from cad2pfc.replay.commands.distribute import ball_distribute
-from cad2pfc.replay.commands.ranges import Range, parse_range, wall_mask
+from cad2pfc.replay.commands.ranges import Range, facet_mask, parse_range, wall_mask
 from cad2pfc.replay.commands.walls import wall_generate
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -156,10 +157,11 @@ def _wall_delete(a: Args) -> Step:
     """``wall delete [walls|facets] [range ...] [by wall|facet]`` (PFC 5.0 ``by``; JN6
     legacy-basics-reference/017-box.p2dat:12-20 ``wall delete facets range id 1``, ``wall delete
     range id 2 by facet``, ``wall delete walls range id 3``, ``wall delete range id 4 by wall``).
-    Facets are deleted only with a range that picks whole walls (``id``, ``name``, ``group``):
-    all their facets go, and a wall left without facets is removed (the replay keeps no empty
-    walls). Facets picked by position (014-example-2.p2dat:43 ``wall delete facets range y -10
-    -3``, by the facet's centroid) are refused."""
+    Walls are picked by their id, name, group or position (the mean of their facets' end points);
+    facets by their wall's id, name, group or by their own centroid (014-example-2.p2dat:43
+    ``wall delete facets range y -10 -3``, 018-circle.p2dat:19 ``wall delete range x 0 @xx y 0
+    3.0``), and a wall left without facets is deleted (:mod:`cad2pfc.replay.commands.walls`).
+    Without a range every wall (facet) goes."""
     rp = a.ctx
     given = a.keyword(spellings("walls", "facets"), required=False)
     what = given or "walls"
@@ -176,14 +178,13 @@ def _wall_delete(a: Args) -> Step:
         # a position range then picks facets (JN6 018-circle.p2dat:19 `wall delete range x 0
         # @xx y 0 3.0`)
         what = "facets"
-    if what == "facets" and (
-        not rng.elements or any(e.kind not in ("id", "name", "group") for e in rng.elements)
-    ):
-        raise unsupported(
-            a.where,
-            "wall delete facets picked by position or without a range",
-            ["a range of whole walls: id, name, group"],
-        )
+    if what == "facets":
+
+        def delete_facets() -> None:
+            fids, m = facet_mask(rng, rp)
+            walls.delete_facets(rp, [f for f, keep in zip(fids, m, strict=True) if keep])
+
+        return delete_facets
     return lambda: rp.delete_walls(_walls(rp, rng))
 
 
