@@ -278,8 +278,12 @@ class Replayer(CyclingMixin):
         return self.wall_rows().get(wid, [])
 
     def wall_position(self, wid: int) -> np.ndarray:
+        """Mean of the wall's facet end points (a one-facet wall: its midpoint, the same value
+        without the stacking a FISH servo would pay for on every call)."""
         rows = self.wall_facet_rows(wid)
         w = self.world
+        if len(rows) == 1:
+            return 0.5 * (w.wall_p1[rows[0]] + w.wall_p2[rows[0]])
         pts = np.vstack([w.wall_p1[rows], w.wall_p2[rows]])
         return pts.mean(axis=0)
 
