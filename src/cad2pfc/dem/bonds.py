@@ -56,7 +56,7 @@ import numpy as np
 from numba import njit
 
 from cad2pfc.dem import kernels as K
-from cad2pfc.dem.contact_table import bb_row
+from cad2pfc.dem.contact_table import bb_row, dt_stiffness
 from cad2pfc.dem.pbond import KIND_CONTACT, KIND_PARALLEL, _parallel, parallel_fields
 
 _FIELDS_I = ("i", "j", "kind")
@@ -324,8 +324,9 @@ def bond_forces(
             cforce[i, 0] += fx
             cforce[i, 1] += fy
             cmom[i] += ai * fo_s
-            ksum[i] -= k_n + k_s
-            ksum[j] -= k_n + k_s
+            kk = dt_stiffness(k_n, k_s, bdn, bds)
+            ksum[i] -= kk
+            ksum[j] -= kk
         rvx = vel[j, 0] - vel[i, 0]
         rvy = vel[j, 1] - vel[i, 1]
         vn = rvx * nx + rvy * ny
@@ -358,13 +359,13 @@ def bond_forces(
                 fs = -lim
             if p >= 0:
                 bb_fs[cur, p] = fs
-            kk = k_n + k_s
+            kk = dt_stiffness(k_n, k_s, bdn, bds)
         else:
             bfs[b] = fs
             bfn[b] = fn
             if p >= 0:
                 bb_fs[cur, p] = fs
-            kk = bkn[b] + bks[b]
+            kk = dt_stiffness(bkn[b], bks[b], bdn, bds)
         if bdn > 0.0 or bds > 0.0:
             meff = mass[i] * mass[j] / (mass[i] + mass[j])
             if bdn > 0.0:

@@ -24,6 +24,8 @@ equal balls): the timestep of a ball without contacts uses it (:func:`kernels.dt
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, types
 from numba.extending import overload
@@ -56,6 +58,28 @@ def _series(a, b):
     if s <= 0.0:
         return 0.0
     return a * b / s
+
+
+@njit(cache=True, inline="always")
+def dt_stiffness(k_n, k_s, dp_n, dp_s):
+    """A contact's share of its balls' time-step stiffness: ``k_n + k_s``, each divided by
+    ``(sqrt(1 + beta^2) - beta)^2`` while its dashpot (critical-damping ratio ``beta``:
+    ``dp_nratio``, ``dp_sratio``) is on. Itasca's linear contact model does the same for the
+    stiffness it reports to the time-step calculation: ``updateEffectiveStiffness`` "account for
+    viscous damping": ``correct = sqrt(1 + dp_nratio^2) - dp_nratio`` (likewise ``dp_sratio``),
+    ``ret /= (correct*correct)`` (marcoprevitali/macroelement-doubletwist-PFC7@b2bea01
+    ``contactmodel/example/macroelement_june2022.cpp``, built on Itasca's linear/linearpbond
+    source). A dashpot fed the half-step velocity is stable only for ``omega dt < 2 (sqrt(1 +
+    beta^2) - beta)``, so without the factor the step that keeps the springs stable can let a
+    sample with ``dp_nratio 0.5`` gain energy (GN 2-yuya.p2dat: kinetic energy held at 0.6 J,
+    balls leaving the box)."""
+    if dp_n > 0.0:
+        c = math.sqrt(1.0 + dp_n * dp_n) - dp_n
+        k_n = k_n / (c * c)
+    if dp_s > 0.0:
+        c = math.sqrt(1.0 + dp_s * dp_s) - dp_s
+        k_s = k_s / (c * c)
+    return k_n + k_s
 
 
 @njit(cache=True, inline="always")

@@ -79,7 +79,7 @@ import math
 
 from numba import njit
 
-from cad2pfc.dem.contact_table import _series, bb_row, bw_row
+from cad2pfc.dem.contact_table import _series, bb_row, bw_row, dt_stiffness
 from cad2pfc.dem.grid import build_lists
 
 # float parameter slots (par)
@@ -317,11 +317,12 @@ def ball_rows(
             cforce[j, 0] += fx
             cforce[j, 1] += fy
             cmom[j] -= aj * fs
-            ksum[j] += k_n + k_s
+            kk = dt_stiffness(k_n, k_s, bdn, bds)
+            ksum[j] += kk
             fxi -= fx
             fyi -= fy
             mi -= ai * fs
-            ki += k_n + k_s
+            ki += kk
         for p in range(bw_start[cur, i], bw_start[cur, i + 1]):
             k = bw_k[cur, p]
             ax = wp1[k, 0]
@@ -395,7 +396,7 @@ def ball_rows(
             fxi -= fx
             fyi -= fy
             mi -= ai * fs
-            ki += k_n + k_s
+            ki += dt_stiffness(k_n, k_s, wdn, wds)
         cforce[i, 0] += fxi
         cforce[i, 1] += fyi
         cmom[i] += mi

@@ -37,7 +37,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from cad2pfc.dem.contact_table import _series, bb_row, bw_row
+from cad2pfc.dem.contact_table import _series, bb_row, bw_row, dt_stiffness
 from cad2pfc.dem.kernels import (
     DT_AUTO,
     DT_FIX,
@@ -189,11 +189,12 @@ def contact_rows(
             out[p, 0] = fx
             out[p, 1] = fy
             out[p, 2] = aj * fs
-            out[p, 3] = k_n + k_s
+            kk = dt_stiffness(k_n, k_s, bdn, bds)
+            out[p, 3] = kk
             fxi -= fx
             fyi -= fy
             mi -= ai * fs
-            ki += k_n + k_s
+            ki += kk
         for p in range(bw_start[cur, i], bw_start[cur, i + 1]):
             k = bw_k[cur, p]
             ax = wp1[k, 0]
@@ -268,7 +269,7 @@ def contact_rows(
             fxi -= fx
             fyi -= fy
             mi -= ai * fs
-            ki += k_n + k_s
+            ki += dt_stiffness(k_n, k_s, wdn, wds)
         own[i, 0] = fxi
         own[i, 1] = fyi
         own[i, 2] = mi
