@@ -161,3 +161,18 @@ def _bw_row_typed(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric):
         return bw_row_pieces(cm, ccls, wcls, i, k, kn, ks, fric, wkn, wks, wfric)
 
     return full
+
+
+@njit(cache=True)
+def classes_fit(n, ccls, nw, wcls, nb, nwc):
+    """True when balls 0..n-1 have classes in [0, nb) and walls 0..nw-1 in [0, nwc): the check
+    of ``World._classes`` before every call, one compiled pass instead of four reductions."""
+    for i in range(n):
+        c = ccls[i]
+        if c < 0 or c >= nb:
+            return False
+    for k in range(nw):
+        c = wcls[k]
+        if c < 0 or c >= nwc:
+            return False
+    return True

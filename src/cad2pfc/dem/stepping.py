@@ -20,7 +20,7 @@ import numba
 import numpy as np
 
 from cad2pfc.dem import kernels as K
-from cad2pfc.dem.contact_table import NCOL, kernel_table
+from cad2pfc.dem.contact_table import NCOL, classes_fit, kernel_table
 from cad2pfc.dem.mirror import Mirror
 from cad2pfc.dem.storage import kernel_args
 from cad2pfc.dem.team import CALL_BALL_STEPS, Team
@@ -111,6 +111,16 @@ class SteppingMixin:
     @dt.setter
     def dt(self, value: float) -> None:
         self.set_timestep("fix", value)
+
+    def dt_stored(self) -> bool:
+        """True when :attr:`dt` is a stored value (the fixed step or the length of the last
+        step), which changes only by stepping or :meth:`set_timestep`; False while it is the
+        auto mode's estimate before the first step, computed from the current balls."""
+        return not (
+            self._ipar.item(K.I_DTMODE) == K.DT_AUTO
+            and self._par.item(K.P_DT) == 0.0
+            and self.n_balls > 0
+        )
 
     @property
     def time(self) -> float:
@@ -343,10 +353,7 @@ class SteppingMixin:
         bc, wc = self._bs["ccls"], self._w["wcls"]
         if self.contact_mode == "cmat":
             nb, nw = cm.shape[0], cm.shape[1] - cm.shape[0]
-            bcl = bc[: self.n_balls]
-            if (self.n_balls and (bcl.min() < 0 or bcl.max() >= nb)) or (
-                self.n_walls and (self.wall_class.min() < 0 or self.wall_class.max() >= nw)
-            ):
+            if not classes_fit(self.n_balls, bc, self.n_walls, wc, nb, nw):
                 raise ValueError("ball_class/wall_class outside the contact table")
         return bc, wc
 

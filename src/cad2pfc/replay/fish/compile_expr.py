@@ -103,6 +103,9 @@ class ExprCompiler:
         if name in self.builtins or name in OUTPUT_FUNCTIONS:
             raise self.err(e.src, e.col, f"built-in function '{name}' needs its arguments in ( )")
         if self.rt.is_intrinsic(name):
+            rd0 = self.rt.reader0(name)
+            if rd0 is not None:
+                return rd0  # type: ignore[no-any-return]
             rd = self.rt.reader(name)
             return lambda: rd([])
         sym = self.rt.symbol(name)

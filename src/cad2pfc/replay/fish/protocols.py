@@ -7,7 +7,8 @@
 
   - :class:`BoundIntrinsics` -- intrinsics resolved once per name at compile time
     (``bind_intrinsic`` / ``bind_assign``; ``bind_intrinsic1`` / ``bind_assign1`` for
-    one-argument calls without an argument list) and ``fish_entered`` (FISH is entered from the
+    one-argument calls without an argument list; ``bind_intrinsic0`` for a name read without
+    arguments, e.g. ``tdel``) and ``fish_entered`` (FISH is entered from the
     command layer: the host's caches start fresh). Any ``bind_*`` may return None: "no fast
     form for this name".
   - :class:`VectorHooks` -- whole-column readers and writers for indexed loops
@@ -34,6 +35,7 @@ if TYPE_CHECKING:  # pragma: no cover
 Reader = Callable[[list[Any]], Any]  # f(args) -> value
 Writer = Callable[[list[Any], Any], None]  # f(args, value)
 Reader1 = Callable[[Any], Any]  # f(p) -> value
+Reader0 = Callable[[], Any]  # f() -> value (a name read without arguments: tdel, time)
 Writer1 = Callable[[Any, Any], None]  # f(p, value)
 
 
@@ -65,6 +67,7 @@ class BoundIntrinsics(Protocol):
     def bind_intrinsic(self, name: str) -> Reader | None: ...
     def bind_assign(self, name: str) -> Writer | None: ...
     def bind_intrinsic1(self, name: str) -> Reader1 | None: ...
+    def bind_intrinsic0(self, name: str) -> Reader0 | None: ...
     def bind_assign1(self, name: str) -> Writer1 | None: ...
     def fish_entered(self) -> None: ...
 
@@ -99,6 +102,9 @@ class NoBinding:
         return None
 
     def bind_intrinsic1(self, name: str) -> Reader1 | None:
+        return None
+
+    def bind_intrinsic0(self, name: str) -> Reader0 | None:
         return None
 
     def bind_assign1(self, name: str) -> Writer1 | None:

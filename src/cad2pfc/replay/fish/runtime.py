@@ -214,6 +214,14 @@ class FishRuntime:
             self._readers[key] = bound.bind_intrinsic1(name) if bound is not None else None
         return self._readers[key]
 
+    def reader0(self, name: str) -> Any:
+        """``f()`` reading ``name`` without arguments (``bind_intrinsic0``), or None."""
+        key = "0:" + name
+        if key not in self._readers:
+            bound = self.fast.bound
+            self._readers[key] = bound.bind_intrinsic0(name) if bound is not None else None
+        return self._readers[key]
+
     def writer1(self, name: str) -> Any:
         """``f(p, value)`` for a one-argument write of ``name`` (``bind_assign1``), or None."""
         key = "1:" + name

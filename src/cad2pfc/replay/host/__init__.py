@@ -100,6 +100,8 @@ class Host(ContactIntrinsics, FastPaths, BodyIntrinsics):
         self._contacts: tuple[int, Any] | None = None
         self._epoch = 0  # bumped whenever the engine stepped or the model changed
         self._cepoch = -1  # epoch at which the contact snapshot's stamp was checked
+        self._dt = 0.0  # tdel, read at epoch _dt_epoch (FastPaths._tdel0)
+        self._dt_epoch = -1
         self._clists: dict[str, list] = {}
         self._cn = 0
         self._wf: list[list[float]] | None = None

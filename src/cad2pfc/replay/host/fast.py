@@ -8,6 +8,7 @@ these handlers directly:
   contact columns, ``b_next``/``c_next``, ``pointer_type``) without an argument list. Each takes
   the common valid case inline and gives anything else to the generic handler, which raises the
   usual errors, so the messages are unchanged.
+* ``bind_intrinsic0(name)`` -> ``f()``: ``tdel`` (and its PFC 6/7 names), kept per ``_epoch``.
 * ``bind_vector_read``/``bind_vector_write``: whole-loop wall-force reads and wall-velocity writes
   for :mod:`~cad2pfc.replay.fish_vector` (engine rows of a pointer list, cached by identity).
 
@@ -36,6 +37,7 @@ _CFIELD1 = {
     "contact.force.normal": "fn",
 }
 _is = operator.is_
+_DT0 = frozenset(("tdel", "global.timestep", "mech.timestep"))
 
 
 class FastPaths:
@@ -47,6 +49,8 @@ class FastPaths:
     _set: dict
     _views: dict
     _epoch: int
+    _dt: float
+    _dt_epoch: int
     _bi: Any
     _bids: Any
     _wf: Any
@@ -88,6 +92,25 @@ class FastPaths:
         if name == "pointer_type":
             return self._ptype1
         return None
+
+    def bind_intrinsic0(self, name: str) -> Any:
+        """Optional faster path for a name read without arguments: ``f()``, or None."""
+        if name in _DT0:
+            return self._tdel0
+        return None
+
+    def _tdel0(self) -> float:
+        """``tdel``: ``World.dt``, kept while ``_epoch`` is unchanged (the engine has not
+        stepped, no command ran, FISH was not re-entered) and the step is a stored value, not
+        the estimate before the first step (which depends on ball fields FISH may write). The
+        servo of a generated script reads it several times per wall and step."""
+        if self._dt_epoch == self._epoch:
+            return self._dt
+        w = self.rp.world
+        v = float(w.dt)
+        if w.dt_stored():
+            self._dt, self._dt_epoch = v, self._epoch
+        return v
 
     def bind_assign1(self, name: str) -> Any:
         """Optional faster path for one-argument writes: ``f(p, value)``, or None."""
