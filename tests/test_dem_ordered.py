@@ -143,3 +143,31 @@ def test_one_thread_on_local_storage_runs_the_serial_kernel(threads) -> None:
     assert (local._m is None) == (threads == 1)
     assert shuffled._m is not None
     _same(ref, local)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_per_step_calls_keep_the_last_displacements_and_see_every_edit(threads) -> None:
+    """A call of the ordered engine starts from the two largest Verlet displacements its last
+    call measured (``Mirror.vt``) instead of a pass over the balls; a write through a view or a
+    radius change between calls clears them, so a ball moved by more than the skin still forces
+    a list rebuild at the next step, as in the serial kernel."""
+    a = _world("serial", threads=1)
+    b = _world("ordered", threads=threads)
+    for w in (a, b):
+        w.cycle(30)
+        w.cycle(40, callback=lambda _w: None)  # 40 one-step calls
+        r0 = w.n_rebuilds
+        w.pos[7] += (0.9, 0.0)  # a jump larger than the skin, through a view
+        w.cycle(1)
+        assert w.n_rebuilds == r0 + 1
+        w.multiply_radius(np.arange(0, w.n_balls, 2), 1.3)  # growth larger than the skin
+        w.cycle(1)
+        assert w.n_rebuilds == r0 + 2
+        w.cycle(25, callback=lambda _w: None)
+    assert b._m is not None and b._m.vt[2] == 1.0  # the last displacements are kept
+    for w in (a, b):
+        w.multiply_radius(np.arange(3), 0.99)
+    assert b._m.vt[2] == 0.0  # and dropped by an edit of the copy
+    for w in (a, b):
+        w.cycle(5, callback=lambda _w: None)
+    _same(a, b)

@@ -199,3 +199,30 @@ def test_contact_pointer_is_stale_after_cycling(tmp_path: Path):
         fx(rp, "f2 = c_nforce(cp)")
     fx(rp, "cp = contact_head\nf3 = c_nforce(cp)")
     assert rp.fish.get("f3") == rp.world.contacts().fn[0]
+
+
+def test_tdel_is_each_steps_length_and_sees_changes_at_once(tmp_path: Path):
+    """``tdel`` is bound without an argument list and kept while the host's epoch is unchanged
+    (``FastPaths._tdel0``): after every step, every command and every re-entry it is the engine's
+    ``World.dt`` again; before the first step in auto mode it is an estimate from the balls and
+    follows a FISH radius write at once (it is not kept)."""
+    rp = _rp(tmp_path)
+    rp.command("set dt auto", rp.where)
+    seen = []
+    for _ in range(4):
+        rp.command("cycle 1", rp.where)
+        fx(rp, "t1 = tdel\nbp = find_ball(3)\nb_rad(bp) = b_rad(bp) * 0.9\nt2 = tdel")
+        seen.append(rp.fish.get("t1"))
+        assert rp.fish.get("t1") == rp.fish.get("t2") == rp.world.dt  # a stored step length
+    assert len(set(seen)) == 4  # auto mode: the radii shrank, every step had its own length
+
+    fresh = tmp_path / "fresh.dat"
+    fresh.write_text(
+        "new\nset disk on\nball id= 1 x= 0.0 y= 0.0 rad= 0.1\nball id= 2 x= 0.15 y= 0.0 rad= 0.1\n"
+        "prop dens 2600.0 kn 1e8 ks 1e8\n"
+    )
+    rp = Replayer(fresh, ReplayOptions(out_dir=tmp_path))
+    rp.run_main()
+    assert not rp.world.dt_stored()
+    fx(rp, "bp = find_ball(1)\nt1 = tdel\nb_rad(bp) = 0.05\nt2 = tdel")  # the smallest ball
+    assert rp.fish.get("t1") != rp.fish.get("t2") == rp.world.dt

@@ -71,6 +71,9 @@ class Mirror:
             self.bw_seq,
         )
         self.scratch: tuple | None = None
+        # the kernel's last Verlet displacements (d1, d2, known): cleared whenever anything
+        # but the kernel writes the copy (push, refresh, new lists), see ordered.run_sorted
+        self.vt = np.zeros(3)
 
     def _alloc_extra(self) -> None:
         cp, cw = self.L["bb_j"].shape[1], self.L["bw_k"].shape[1]
@@ -121,6 +124,7 @@ class Mirror:
 
     def refresh(self, w: World, names: tuple[str, ...]) -> None:
         """Make arrays ``names`` current on both sides now (the caller updates both)."""
+        self.vt[2] = 0.0
         for name in names:
             self.pull(w, name)
             if name in self.exported:
@@ -129,6 +133,8 @@ class Mirror:
 
     def push(self, w: World) -> None:
         """Copy the arrays handed out since the last call into the mirror."""
+        if self.exported:
+            self.vt[2] = 0.0
         for name in self.exported:
             if name in self.b:
                 self.pull(w, name)
@@ -172,6 +178,7 @@ class Mirror:
                 new[key][: a.shape[0]] = a
         self.L = new
         self._alloc_extra()
+        self.vt[2] = 0.0
 
     def buffers(self, nchunk: int) -> tuple:
         """Per-chunk scratch: (tmp, tj, tfs, tk, twfs)."""
@@ -194,7 +201,7 @@ class Mirror:
         """One compiled call of up to ``k`` steps; returns (steps done, status)."""
         b, L, ww = self.b, self.L, w._w
         own: tuple[Any, ...] = (self.out, self.act, self.wout, self.wact, self.own)
-        own += (self.in_start, self.in_p, self.bw_seq, *self.buffers(nchunk))
+        own += (self.in_start, self.in_p, self.bw_seq, self.vt, *self.buffers(nchunk))
         s, status = O.run_sorted(
             k,
             nchunk,

@@ -344,6 +344,7 @@ def run_sorted(
     in_start,
     in_p,
     bw_seq,
+    vt,
     tmp,
     tj,
     tfs,
@@ -351,26 +352,33 @@ def run_sorted(
     twfs,
 ):
     """Run up to ``nsteps`` steps on ``nchunk`` chunks; returns (steps done, status), status 1:
-    grow the list buffers (``ipar[I_NBB]``/``ipar[I_NBW]`` hold the sizes needed)."""
+    grow the list buffers (``ipar[I_NBB]``/``ipar[I_NBW]`` hold the sizes needed).
+
+    ``vt`` = (d1, d2, known): the two largest Verlet displacements the last step of the previous
+    call measured, valid while ``known`` is 1 (the mirror clears it whenever anything but this
+    kernel may have written positions, radii or their references: :class:`.mirror.Mirror`).
+    The first step then needs no pass over the balls to take them again: a per-step call (the
+    replay's every-step FISH) costs what a step inside a long call does.  The values are the
+    ones that pass would find (the same arithmetic on the same numbers), so the bits do not
+    change."""
     mode = ipar[I_MODE]
     dtmode = ipar[I_DTMODE]
     bounds = np.empty(nchunk + 1, np.int64)
     for c in range(nchunk + 1):
         bounds[c] = c * n // nchunk
+    known = vt[2] != 0.0
+    vt[2] = 0.0
     for s in range(nsteps):
-        if s == 0:  # later steps: tmp holds what the integrator measured
+        if s == 0 and not known:  # later steps: tmp holds what the integrator measured
             for c in prange(nchunk):
                 tmp[c, 0], tmp[c, 1] = top_two(bounds[c], bounds[c + 1], pos, rad, refp, refr)
         d1 = 0.0
         d2 = 0.0
-        for c in range(nchunk):
-            for q in range(2):
-                d = tmp[c, q]
-                if d > d1:
-                    d2 = d1
-                    d1 = d
-                elif d > d2:
-                    d2 = d
+        if s == 0 and known:
+            d1 = vt[0]
+            d2 = vt[1]
+        else:
+            d1, d2 = _merge_top_two(nchunk, tmp)
         if ipar[I_REBUILD] != 0 or rebuild_due(d1, d2, nw, wp1, wp2, wref1, wref2, par[P_SKIN]):
             ok = rebuild_sorted(
                 n,
@@ -452,7 +460,7 @@ def run_sorted(
             )
         # one parallel region: gather the contact sums, then (when the step length does not
         # depend on the contacts: fixed step or density scaling) integrate right away
-        known = dtmode != DT_AUTO
+        dt_fixed = dtmode != DT_AUTO
         dt_known = finish_dt(0.0, dtmode, par)
         for c in prange(nchunk):
             gather_rows(bounds[c], bounds[c + 1], in_start, in_p, out, act, own, cforce, cmom, ksum)
@@ -471,7 +479,7 @@ def run_sorted(
                     dtmode,
                     par,
                 )
-            if known:
+            if dt_fixed:
                 tmp[c, 0], tmp[c, 1] = integrate_rows(
                     bounds[c],
                     bounds[c + 1],
@@ -499,7 +507,7 @@ def run_sorted(
                     refr,
                 )
         wall_sums(n, nw, cur, bw_start, bw_k, bw_seq, wout, wact, wforce, wnc, wknsum)
-        if known:
+        if dt_fixed:
             dt = dt_known
         else:
             best = 1e300
@@ -538,4 +546,23 @@ def run_sorted(
         par[P_DT] = dt
         par[P_TIME] += dt
         ipar[I_STEP] += 1
+    if nsteps > 0:
+        vt[0], vt[1] = _merge_top_two(nchunk, tmp)
+        vt[2] = 1.0
     return nsteps, 0
+
+
+@njit(cache=True)
+def _merge_top_two(nchunk, tmp):
+    """The two largest of the chunks' two largest displacements (``tmp[c, 0:2]``)."""
+    d1 = 0.0
+    d2 = 0.0
+    for c in range(nchunk):
+        for q in range(2):
+            d = tmp[c, q]
+            if d > d1:
+                d2 = d1
+                d1 = d
+            elif d > d2:
+                d2 = d
+    return d1, d2
