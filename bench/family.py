@@ -5,7 +5,8 @@
 Every member is built with its settings file (porosity and radii only, plus the material tables
 of its zones; the 10 x 5 m rectangle has none) and verified exactly as ``cad2pfc build --verify``
 does. Columns: drawing, dialect, N, one column per report criterion (PASS/FAIL/n/a), overall,
-seconds. ``--json`` (default ``OUT/family.json``) keeps every measured value. The generator is
+seconds, servo cycles (each servo run the script printed: genesis servo + re-balance).
+``--json`` (default ``OUT/family.json``) keeps every measured value. The generator is
 ``tests/family.py`` (it writes DXF with ezdxf, so it is not part of the package).
 """
 
@@ -51,7 +52,7 @@ SHORT = {
 def table(outcomes) -> list[str]:
     keys = list(dict.fromkeys(k for o in outcomes for k, *_ in o.criteria))
     heads = [SHORT.get(k, k) for k in keys]
-    rows = [["drawing", "dialect", "N", *heads, "overall", "s"]]
+    rows = [["drawing", "dialect", "N", *heads, "overall", "s", "servo"]]
     for o in outcomes:
         by = {k: (v, ok) for k, v, _, ok in o.criteria}
         cells = []
@@ -70,6 +71,7 @@ def table(outcomes) -> list[str]:
                 *cells,
                 "PASS" if o.passed else ("ERROR" if o.error else "FAIL"),
                 f"{o.seconds:.0f}",
+                "+".join(str(c) for c in o.servo_cycles) or "-",
             ]
         )
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]

@@ -494,6 +494,12 @@ class Outcome:
     passed: bool  # every criterion PASSED (n/a counts as not passed)
     seconds: float
     error: str | None = None  # the build's or replay's one-line error
+    servo_cycles: tuple[int, ...] = ()  # cycles of each servo run the script printed, in order
+
+    @property
+    def servo_total(self) -> int:
+        """All servo cycles of the run (genesis servo + re-balance)."""
+        return sum(self.servo_cycles)
 
     def failing(self) -> list[str]:
         """Keys of criteria that did not pass (failed or could not be measured)."""
@@ -508,6 +514,7 @@ class Outcome:
             "passed": self.passed,
             "seconds": round(self.seconds, 1),
             "error": self.error,
+            "servo_cycles": list(self.servo_cycles),
             "criteria": [
                 {"key": k, "value": v, "threshold": t, "passed": ok}
                 for k, v, t, ok in self.criteria
@@ -522,8 +529,8 @@ def evaluate(member: Member, folder: Path, *, pictures: bool = False) -> Outcome
 
     from cad2pfc.errors import Cad2PfcError
     from cad2pfc.pipeline import build, settings_for
-    from cad2pfc.replay import ReplayOptions
-    from cad2pfc.report.validate import validate_script
+    from cad2pfc.replay import ReplayOptions, replay_script
+    from cad2pfc.report.validate import planned_model, validate_result
 
     t0 = time.perf_counter()
     folder = Path(folder) / member.name / member.dialect
@@ -532,13 +539,11 @@ def evaluate(member: Member, folder: Path, *, pictures: bool = False) -> Outcome
     try:
         res = build(dxf, folder / "out", settings_for(dxf), dialect=member.dialect)
         n = res.plan.n_total
-        v = validate_script(
-            res.script,
-            folder / "out",
-            plan=res.plan,
-            options=ReplayOptions(out_dir=folder / "out"),
-            pictures=pictures,
-        )
+        # validate_script's path (replay, then measure), keeping the FISH output it drops
+        run = replay_script(res.script, ReplayOptions(out_dir=folder / "out"))
+        (folder / "out" / "out.txt").write_text("".join(f"{x}\n" for x in run.output))
+        model = planned_model(res.script, None, res.plan)
+        v = validate_result(run, model, folder / "out", pictures=pictures)
     except Cad2PfcError as exc:
         return Outcome(
             member.name,
@@ -562,4 +567,14 @@ def evaluate(member: Member, folder: Path, *, pictures: bool = False) -> Outcome
         crit,
         all(ok is True for *_, ok in crit),
         time.perf_counter() - t0,
+        servo_cycles=servo_cycles(run.output),
     )
+
+
+def servo_cycles(output: Sequence[str]) -> tuple[int, ...]:
+    """Cycles of each servo run, from the script's own lines ('servo converged after N cycles',
+    'servo stopped at the cycle cap after N cycles')."""
+    import re
+
+    pat = re.compile(r"cad2pfc: servo .*?after (\d+) cycles")
+    return tuple(int(m.group(1)) for line in output if (m := pat.search(line)))

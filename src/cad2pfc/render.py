@@ -59,6 +59,10 @@ GAIN_REFRESH_CYCLES = 1000
 # above PLATEAU_PROGRESS times the previous block's (less than 10 % progress) is a plateau
 PLATEAU_BLOCK_CYCLES = 1000
 PLATEAU_PROGRESS = 0.9
+# servo end (templates/*/servo.j2): every wall within the tolerance at consecutive checks
+# spanning SERVO_STEADY_CYCLES, then the walls stop and the stage end test above settles the
+# assembly (docs/genesis.md section 11)
+SERVO_STEADY_CYCLES = 1000
 
 
 @dataclass(frozen=True)
@@ -458,6 +462,7 @@ def script_context(plan: Plan, dialect: str) -> dict[str, Any]:
             "interval": s.servo.gain_interval,
             "cap": s.servo.cycle_cap,
             "gain_refresh": max(1, round(GAIN_REFRESH_CYCLES / s.servo.gain_interval)),
+            "steady": max(2, round(SERVO_STEADY_CYCLES / s.servo.gain_interval)),
             "kn_guard": kn_bw,
             "d_guard": s.packing.r_min + s.packing.r_max,
         },
