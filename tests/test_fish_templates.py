@@ -349,3 +349,57 @@ def _material_names(path: Path) -> list[str]:
             k = int(body.split("c2p_mcount(")[1].split(")")[0])
             names[k] = name
     return [names[k] for k in sorted(names)]
+
+
+class CreepingHost(DemHost):
+    """The fake with every wall at the required stress but a ratio that stays at 0.0149 (the
+    100k model's genesis servo: its assembly creeps under the genesis friction)."""
+
+    RATIO = 0.0149
+
+    def intrinsic(self, name: str, a: list):
+        if name == "mech.solve":
+            assert a == ["ratio-average"]
+            return self.RATIO
+        if name in ("b_xfob", "ball.force.unbal.x"):  # classic: fu / mean contact force (10 N)
+            return self.RATIO * 10.0
+        return super().intrinsic(name, a)
+
+
+@pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)
+def test_servo_ends_when_the_walls_hold_the_stress_not_at_its_cap(path):
+    """The servo end condition (templates/*/servo.j2, docs/genesis.md section 11): walls within
+    the tolerance at ``servo.steady`` consecutive checks stop the genesis servo although the
+    ratio stays above ``equilibrium.ratio``; the re-balance then settles between the stopped
+    walls (the expansion's stage end test, ending on the ratio's plateau here). Before, both
+    servos ran their 30,000-cycle cap ('stopped at the cycle cap')."""
+    dialect = "pfc4" if path.suffix == ".dat" else "pfc7"
+    rnd = random.Random(3)
+    balls = [
+        Ball(i + 1, rnd.uniform(-1, 12), rnd.uniform(-1, 12), rnd.uniform(0.05, 0.1))
+        for i in range(30)
+    ]
+    host = CreepingHost(balls)
+    rt = FishRuntime(host, dialect, FishLimits())
+    host.rt = rt
+    for kind, arg in fish_blocks_and_calls(path, dialect):
+        if kind == "define":
+            rt.define(arg)
+        elif kind == "cb":
+            host.callbacks.append(arg)
+        else:
+            rt.call(arg)
+    steady = int(re.search(r"tolerance at (\d+) checks", path.read_text()).group(1))
+    interval = int(rt.get("c2p_cyc")) // steady  # the check interval (cycles)
+    servo = [o for o in host.outs if "cad2pfc: servo " in o]
+    assert len(servo) == 2, host.outs
+    assert servo[0].startswith(
+        f"cad2pfc: servo converged after {steady * interval} cycles (every wall within"
+    ), servo
+    block = int(rt.get("c2p_setcyc"))
+    assert servo[1].startswith(
+        f"cad2pfc: servo converged after {steady * interval} cycles, then settled in {block} "
+        "cycles (1 settle stages, end plateau"
+    ), servo
+    assert 0 < block < int(rt.get("c2p_stage_cap"))
+    assert all(w.vel == [0.0, 0.0] for w in host.walls.values())
