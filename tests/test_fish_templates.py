@@ -369,10 +369,10 @@ class CreepingHost(DemHost):
 @pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)
 def test_servo_ends_when_the_walls_hold_the_stress_not_at_its_cap(path):
     """The servo end condition (templates/*/servo.j2, docs/genesis.md section 11): walls within
-    the tolerance at ``servo.steady`` consecutive checks stop the genesis servo although the
-    ratio stays above ``equilibrium.ratio``; the re-balance then settles between the stopped
-    walls (the expansion's stage end test, ending on the ratio's plateau here). Before, both
-    servos ran their 30,000-cycle cap ('stopped at the cycle cap')."""
+    the tolerance at ``servo.steady`` consecutive checks end the genesis servo although the
+    ratio stays above ``equilibrium.ratio``; the re-balance ends after two such blocks, the
+    ratio on its plateau (constant here). Before, both servos ran their 30,000-cycle cap
+    ('stopped at the cycle cap')."""
     dialect = "pfc4" if path.suffix == ".dat" else "pfc7"
     rnd = random.Random(3)
     balls = [
@@ -389,17 +389,17 @@ def test_servo_ends_when_the_walls_hold_the_stress_not_at_its_cap(path):
             host.callbacks.append(arg)
         else:
             rt.call(arg)
-    steady = int(re.search(r"tolerance at (\d+) checks", path.read_text()).group(1))
-    interval = int(rt.get("c2p_cyc")) // steady  # the check interval (cycles)
+    text = path.read_text()
+    steady = int(re.search(r"within it at (\d+) consecutive checks", text).group(1))
+    loop = r"loop while c2p_state = 0\s+command\s+(?:model )?cycle (\d+)"
+    interval = int(re.search(loop, text).group(1))  # cycles between two checks
     servo = [o for o in host.outs if "cad2pfc: servo " in o]
     assert len(servo) == 2, host.outs
     assert servo[0].startswith(
-        f"cad2pfc: servo converged after {steady * interval} cycles (every wall within"
+        f"cad2pfc: servo converged after {steady * interval} cycles (end walls"
     ), servo
-    block = int(rt.get("c2p_setcyc"))
     assert servo[1].startswith(
-        f"cad2pfc: servo converged after {steady * interval} cycles, then settled in {block} "
-        "cycles (1 settle stages, end plateau"
+        f"cad2pfc: servo converged after {2 * steady * interval} cycles (end plateau"
     ), servo
-    assert 0 < block < int(rt.get("c2p_stage_cap"))
+    assert f"ratio {CreepingHost.RATIO}" in servo[1]
     assert all(w.vel == [0.0, 0.0] for w in host.walls.values())

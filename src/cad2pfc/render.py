@@ -60,8 +60,8 @@ GAIN_REFRESH_CYCLES = 1000
 PLATEAU_BLOCK_CYCLES = 1000
 PLATEAU_PROGRESS = 0.9
 # servo end (templates/*/servo.j2): every wall within the tolerance at consecutive checks
-# spanning SERVO_STEADY_CYCLES, then the walls stop and the stage end test above settles the
-# assembly (docs/genesis.md section 11)
+# spanning SERVO_STEADY_CYCLES ends the genesis servo; the re-balance needs two such blocks and
+# the ratio on its plateau (PLATEAU_PROGRESS), or the ratio (docs/genesis.md section 11)
 SERVO_STEADY_CYCLES = 1000
 
 
