@@ -89,18 +89,12 @@ def test_slice_plans_the_requested_size(member, tmp_path):
     assert plan.n_total == round(want)
 
 
-# Known failures of the method on this slice (measured 15 Dec 2026, round 4, after the floater
-# elimination and the local hold's floor; issue 9 stays open until they pass). Strict: a member that starts passing fails
-# the run, so the mark must then be removed. Nothing is loosened: the test below still requires
-# every criterion.
-KNOWN_FAILURES = {
-    "g00-convex-6v": "delta 5.48 % > 5 % (partial delivery region, LINE/ARC outline; measured "
-    "after the floater elimination of round 4, which brought the zone porosity and the CoV "
-    "within their limits)",
-    "g02-wedge15-3v": "1 ball escapes on release (15 degree wedge): ball 328, R 0.083 m (an "
-    "R_min ball), its centre 0.088 m from the long wall and 1.39 m from the 75 degree corner, "
-    "is pushed out 0.117 m by the stored energy when the walls go",
-}
+# Known failures of the method on this slice. Round 6 (15 Dec 2026, the servo end condition and
+# the floater floor, docs/genesis.md sections 11-12): none; the round-4 entries (g00 delta 5.48 %,
+# g02 one escape) passed strictly and were removed. Strict: a member listed here that starts
+# passing fails the run, so the mark must then be removed. Nothing is loosened: the test below
+# still requires every criterion.
+KNOWN_FAILURES: dict[str, str] = {}
 
 
 def _slice_params() -> list:
