@@ -217,6 +217,10 @@ FLOATERS: dict[str, float | int] = {
     "settle": 200,
     "shrink_steps": 100,
     "shrink_cycles": 100,
+    # not in flt.FIS: a shrink never takes a ball below this fraction of its radius before the
+    # elimination (the local hold's bound per step, servo.j2); flt.FIS's step drove a floater
+    # wedged in a throat to a negative radius (docs/genesis.md section 12)
+    "floor": 0.5,
 }
 
 
