@@ -352,34 +352,38 @@ def _material_names(path: Path) -> list[str]:
 
 
 class CreepingHost(DemHost):
-    """The fake with every wall at the required stress but a ratio that stays at 0.0149 (the
-    100k model's genesis servo: its assembly creeps under the genesis friction)."""
+    """The fake with every wall at the required stress but a ratio that stays at ``ratio`` (the
+    100k model's genesis servo read 0.0149: its assembly creeps under the genesis friction)."""
 
-    RATIO = 0.0149
+    def __init__(self, balls: list[Ball], ratio: float) -> None:
+        super().__init__(balls)
+        self.ratio = ratio
 
     def intrinsic(self, name: str, a: list):
         if name == "mech.solve":
             assert a == ["ratio-average"]
-            return self.RATIO
+            return self.ratio
         if name in ("b_xfob", "ball.force.unbal.x"):  # classic: fu / mean contact force (10 N)
-            return self.RATIO * 10.0
+            return self.ratio * 10.0
         return super().intrinsic(name, a)
 
 
+@pytest.mark.parametrize("ratio", [0.005, 0.0149])
 @pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)
-def test_servo_ends_when_the_walls_hold_the_stress_not_at_its_cap(path):
+def test_servo_ends_when_the_walls_hold_the_stress_not_at_its_cap(path, ratio):
     """The servo end condition (templates/*/servo.j2, docs/genesis.md section 11): walls within
     the tolerance at ``servo.steady`` consecutive checks end the genesis servo although the
-    ratio stays above ``equilibrium.ratio``; the re-balance ends after two such blocks, the
-    ratio on its plateau (constant here). Before, both servos ran their 30,000-cycle cap
-    ('stopped at the cycle cap')."""
+    ratio stays above ``equilibrium.ratio`` (0.001); the re-balance ends after two such blocks
+    with the ratio on its plateau only if that ratio is at most ``report.unbalanced_ratio``
+    (0.01): at 0.005 it ends there, at 0.0149 it runs its cap. Before, both servos ran their
+    30,000-cycle cap ('stopped at the cycle cap')."""
     dialect = "pfc4" if path.suffix == ".dat" else "pfc7"
     rnd = random.Random(3)
     balls = [
         Ball(i + 1, rnd.uniform(-1, 12), rnd.uniform(-1, 12), rnd.uniform(0.05, 0.1))
         for i in range(30)
     ]
-    host = CreepingHost(balls)
+    host = CreepingHost(balls, ratio)
     rt = FishRuntime(host, dialect, FishLimits())
     host.rt = rt
     for kind, arg in fish_blocks_and_calls(path, dialect):
@@ -398,8 +402,13 @@ def test_servo_ends_when_the_walls_hold_the_stress_not_at_its_cap(path):
     assert servo[0].startswith(
         f"cad2pfc: servo converged after {steady * interval} cycles (end walls"
     ), servo
-    assert servo[1].startswith(
-        f"cad2pfc: servo converged after {2 * steady * interval} cycles (end plateau"
-    ), servo
-    assert f"ratio {CreepingHost.RATIO}" in servo[1]
+    if ratio <= 0.01:
+        assert servo[1].startswith(
+            f"cad2pfc: servo converged after {2 * steady * interval} cycles (end plateau"
+        ), servo
+        assert f"ratio {ratio}" in servo[1]
+    else:
+        assert servo[1].startswith(
+            f"cad2pfc: servo stopped at the cycle cap after {int(rt.get('c2p_scap'))} cycles"
+        ), servo
     assert all(w.vel == [0.0, 0.0] for w in host.walls.values())

@@ -463,6 +463,7 @@ def script_context(plan: Plan, dialect: str) -> dict[str, Any]:
             "cap": s.servo.cycle_cap,
             "gain_refresh": max(1, round(GAIN_REFRESH_CYCLES / s.servo.gain_interval)),
             "steady": max(2, round(SERVO_STEADY_CYCLES / s.servo.gain_interval)),
+            "end_ratio": s.report.unbalanced_ratio,
             "kn_guard": kn_bw,
             "d_guard": s.packing.r_min + s.packing.r_max,
         },
