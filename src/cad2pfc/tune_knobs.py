@@ -31,6 +31,19 @@ class Knob:
     unless: str = ""  # skip this knob when the settings have this key
 
 
+_FRICTION_WHY = (
+    "genesis with less friction packs denser and stores less energy, so fewer balls are "
+    "pushed out on release"
+)
+_FRICTION_CURES = (
+    "release_escapes",
+    "porosity_error",
+    "zone_porosity_error",
+    "homogeneity_cov",
+    "delta",
+    "floater_fraction",
+)
+
 DEFAULT_KNOBS: tuple[Knob, ...] = (
     Knob(
         "packing.m",
@@ -43,30 +56,14 @@ DEFAULT_KNOBS: tuple[Knob, ...] = (
     Knob(
         "packing.genesis_friction",
         (0.1, 0.0),
-        "genesis with less friction packs denser and stores less energy, so fewer balls are "
-        "pushed out on release",
-        (
-            "release_escapes",
-            "porosity_error",
-            "zone_porosity_error",
-            "homogeneity_cov",
-            "delta",
-            "floater_fraction",
-        ),
+        _FRICTION_WHY,
+        _FRICTION_CURES,
     ),
     Knob(
         "contact.friction",
         (0.1, 0.0),
-        "genesis with less friction packs denser and stores less energy, so fewer balls are "
-        "pushed out on release",
-        (
-            "release_escapes",
-            "porosity_error",
-            "zone_porosity_error",
-            "homogeneity_cov",
-            "delta",
-            "floater_fraction",
-        ),
+        _FRICTION_WHY,
+        _FRICTION_CURES,
         unless="packing.genesis_friction",
     ),
     Knob(

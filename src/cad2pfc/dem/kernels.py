@@ -878,3 +878,19 @@ def run(
         par[P_TIME] += dt
         ipar[I_STEP] += 1
     return nsteps, 0
+
+
+@njit(cache=True)
+def merge_top_two(nchunk, tmp):
+    """The two largest of the chunks' two largest displacements (``tmp[c, 0:2]``)."""
+    d1 = 0.0
+    d2 = 0.0
+    for c in range(nchunk):
+        for q in range(2):
+            d = tmp[c, q]
+            if d > d1:
+                d2 = d1
+                d1 = d
+            elif d > d2:
+                d2 = d
+    return d1, d2

@@ -54,6 +54,7 @@ from cad2pfc.dem.kernels import (
     dt_rows,
     finish_dt,
     integrate_rows,
+    merge_top_two,
     move_walls,
     rebuild_due,
     top_two,
@@ -379,7 +380,7 @@ def run_sorted(
             d1 = vt[0]
             d2 = vt[1]
         else:
-            d1, d2 = _merge_top_two(nchunk, tmp)
+            d1, d2 = merge_top_two(nchunk, tmp)
         if ipar[I_REBUILD] != 0 or rebuild_due(d1, d2, nw, wp1, wp2, wref1, wref2, par[P_SKIN]):
             ok = rebuild_sorted(
                 n,
@@ -548,22 +549,6 @@ def run_sorted(
         par[P_TIME] += dt
         ipar[I_STEP] += 1
     if nsteps > 0:
-        vt[0], vt[1] = _merge_top_two(nchunk, tmp)
+        vt[0], vt[1] = merge_top_two(nchunk, tmp)
         vt[2] = 1.0
     return nsteps, 0
-
-
-@njit(cache=True)
-def _merge_top_two(nchunk, tmp):
-    """The two largest of the chunks' two largest displacements (``tmp[c, 0:2]``)."""
-    d1 = 0.0
-    d2 = 0.0
-    for c in range(nchunk):
-        for q in range(2):
-            d = tmp[c, q]
-            if d > d1:
-                d2 = d1
-                d1 = d
-            elif d > d2:
-                d2 = d
-    return d1, d2

@@ -64,6 +64,7 @@ from cad2pfc.dem.kernels import (  # noqa: E402
     dt_rows,
     finish_dt,
     integrate_rows,
+    merge_top_two,
     move_walls,
     rebuild,
     rebuild_due,
@@ -274,16 +275,7 @@ def run_par(
         if s == 0:  # later steps: tmp holds what the integrator measured
             for c in prange(nchunk):
                 tmp[c, 0], tmp[c, 1] = top_two(bounds[c], bounds[c + 1], pos, rad, refp, refr)
-        d1 = 0.0
-        d2 = 0.0
-        for c in range(nchunk):
-            for q in range(2):
-                d = tmp[c, q]
-                if d > d1:
-                    d2 = d1
-                    d1 = d
-                elif d > d2:
-                    d2 = d
+        d1, d2 = merge_top_two(nchunk, tmp)
         if ipar[I_REBUILD] != 0 or rebuild_due(d1, d2, nw, wp1, wp2, wref1, wref2, par[P_SKIN]):
             if nchunk == 1:  # the serial rebuild: no scratch, no copy
                 ok = rebuild(
