@@ -95,6 +95,7 @@ from __future__ import annotations
 
 import random
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -206,29 +207,25 @@ class FishRuntime:
             self._readers[name] = f
         return f
 
+    def _fast_form(self, cache: dict, key: str, bind: Callable[[Any], Any]) -> Any:
+        """``bind(host's bound intrinsics)``, resolved once and kept under ``key``; None when
+        the host has no fast form."""
+        if key not in cache:
+            bound = self.fast.bound
+            cache[key] = bind(bound) if bound is not None else None
+        return cache[key]
+
     def reader1(self, name: str) -> Any:
         """``f(p)`` for a one-argument read of ``name`` (``bind_intrinsic1``), or None."""
-        key = "1:" + name
-        if key not in self._readers:
-            bound = self.fast.bound
-            self._readers[key] = bound.bind_intrinsic1(name) if bound is not None else None
-        return self._readers[key]
+        return self._fast_form(self._readers, "1:" + name, lambda b: b.bind_intrinsic1(name))
 
     def reader0(self, name: str) -> Any:
         """``f()`` reading ``name`` without arguments (``bind_intrinsic0``), or None."""
-        key = "0:" + name
-        if key not in self._readers:
-            bound = self.fast.bound
-            self._readers[key] = bound.bind_intrinsic0(name) if bound is not None else None
-        return self._readers[key]
+        return self._fast_form(self._readers, "0:" + name, lambda b: b.bind_intrinsic0(name))
 
     def writer1(self, name: str) -> Any:
         """``f(p, value)`` for a one-argument write of ``name`` (``bind_assign1``), or None."""
-        key = "1:" + name
-        if key not in self._writers:
-            bound = self.fast.bound
-            self._writers[key] = bound.bind_assign1(name) if bound is not None else None
-        return self._writers[key]
+        return self._fast_form(self._writers, "1:" + name, lambda b: b.bind_assign1(name))
 
     def writer(self, name: str) -> Any:
         """``f(args, value)`` assigning intrinsic ``name``, resolved once (``host.bind_assign``)."""
