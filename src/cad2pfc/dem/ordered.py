@@ -374,8 +374,6 @@ def run_sorted(
         if s == 0 and not known:  # later steps: tmp holds what the integrator measured
             for c in prange(nchunk):
                 tmp[c, 0], tmp[c, 1] = top_two(bounds[c], bounds[c + 1], pos, rad, refp, refr)
-        d1 = 0.0
-        d2 = 0.0
         if s == 0 and known:
             d1 = vt[0]
             d2 = vt[1]
